@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# Runs every test of the workspace. Installs what the tests need first:
+# a local Python venv (.venv) for the ground-station interop tests, when they exist.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+if [ -f scripts/requirements.txt ]; then
+  if [ ! -x .venv/bin/python ] || ! cmp -s scripts/requirements.txt .venv/.requirements; then
+    python3 -m venv .venv
+    .venv/bin/pip install --quiet --disable-pip-version-check -r scripts/requirements.txt
+    cp scripts/requirements.txt .venv/.requirements
+  fi
+  export CFBS_PYTHON="$PWD/.venv/bin/python"
+fi
+
+cargo test --workspace --all-targets "$@"
+# doc tests are not part of --all-targets
+cargo test --workspace --doc "$@"

@@ -1,0 +1,159 @@
+//! Aerodynamic coefficient build-up (the book's CX, CY, CZ, CL, CM, CN, DLDA, DLDR,
+//! DNDA, DNDR and DAMP functions, assembled as in its subroutine F).
+
+use super::table::{Table1, Table2};
+
+/// Damping derivatives versus α (deg), per radian of the non-dimensional rates.
+#[derive(Debug, Clone, PartialEq)]
+#[allow(missing_docs)]
+pub struct Damping {
+    pub cxq: Table1,
+    pub cyr: Table1,
+    pub cyp: Table1,
+    pub czq: Table1,
+    pub clr: Table1,
+    pub clp: Table1,
+    pub cmq: Table1,
+    pub cnr: Table1,
+    pub cnp: Table1,
+}
+
+/// The aerodynamic data of an airframe file. Tables take degrees.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AeroData {
+    /// CZ's sideslip factor (1 − (β/scale)²), deg.
+    pub cz_beta_scale_deg: f64,
+    /// CZ per unit normalised elevator.
+    pub cz_elevator: f64,
+    /// Elevator normalisation in CZ, deg.
+    pub cz_elevator_norm_deg: f64,
+    /// CY per degree of sideslip.
+    pub cy_beta_per_deg: f64,
+    /// CY per unit normalised aileron.
+    pub cy_aileron: f64,
+    /// CY per unit normalised rudder.
+    pub cy_rudder: f64,
+    /// Aileron normalisation in CY, Cl, Cn, deg.
+    pub aileron_norm_deg: f64,
+    /// Rudder normalisation in CY, Cl, Cn, deg.
+    pub rudder_norm_deg: f64,
+    /// Damping derivatives.
+    pub damping: Damping,
+    /// CZ at zero sideslip and elevator, versus α.
+    pub cz0: Table1,
+    /// CX(el, α).
+    pub cx: Table2,
+    /// CM(el, α).
+    pub cm: Table2,
+    /// Rolling moment CL(|β|, α), odd in β.
+    pub cl: Table2,
+    /// Yawing moment CN(|β|, α), odd in β.
+    pub cn: Table2,
+    /// Rolling moment per normalised aileron, (β, α).
+    pub dlda: Table2,
+    /// Rolling moment per normalised rudder, (β, α).
+    pub dldr: Table2,
+    /// Yawing moment per normalised aileron, (β, α).
+    pub dnda: Table2,
+    /// Yawing moment per normalised rudder, (β, α).
+    pub dndr: Table2,
+}
+
+/// Inputs of the coefficient build-up.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AeroInput {
+    /// True airspeed, m/s.
+    pub vt_mps: f64,
+    /// Angle of attack, rad.
+    pub alpha_rad: f64,
+    /// Sideslip, rad.
+    pub beta_rad: f64,
+    /// Body rates, rad/s.
+    pub p_radps: f64,
+    /// Body rates, rad/s.
+    pub q_radps: f64,
+    /// Body rates, rad/s.
+    pub r_radps: f64,
+    /// Elevator, rad (positive trailing edge down).
+    pub elevator_rad: f64,
+    /// Aileron, rad (positive gives a left-wing-down moment).
+    pub aileron_rad: f64,
+    /// Rudder, rad (positive gives a nose-left moment).
+    pub rudder_rad: f64,
+    /// Centre of gravity, fraction of the chord, positive aft.
+    pub xcg_chord: f64,
+}
+
+/// Total body-axis coefficients (damping and c.g. transfer included).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[allow(missing_docs)]
+pub struct AeroCoefficients {
+    pub cx: f64,
+    pub cy: f64,
+    pub cz: f64,
+    pub cl: f64,
+    pub cm: f64,
+    pub cn: f64,
+}
+
+fn odd(table: &Table2, beta_deg: f64, alpha_deg: f64) -> f64 {
+    let v = table.eval(beta_deg.abs(), alpha_deg);
+    if beta_deg < 0.0 {
+        -v
+    } else {
+        v
+    }
+}
+
+impl AeroData {
+    /// Total coefficients at `input`; `span_m`, `chord_m` and `xcg_ref_chord` come
+    /// from the geometry. Every coefficient is multiplied by `scale` (1 for the
+    /// true aircraft; the controller's nominal model may use another value).
+    pub fn coefficients(
+        &self,
+        input: &AeroInput,
+        span_m: f64,
+        chord_m: f64,
+        xcg_ref_chord: f64,
+        scale: f64,
+    ) -> AeroCoefficients {
+        let a = input.alpha_rad.to_degrees();
+        let b = input.beta_rad.to_degrees();
+        let el = input.elevator_rad.to_degrees();
+        let dail = input.aileron_rad.to_degrees() / self.aileron_norm_deg;
+        let drdr = input.rudder_rad.to_degrees() / self.rudder_norm_deg;
+        let d = &self.damping;
+
+        let tvt = 0.5 / input.vt_mps;
+        let b2v = span_m * tvt;
+        let cq = chord_m * input.q_radps * tvt;
+        let dx = xcg_ref_chord - input.xcg_chord;
+
+        let cx = self.cx.eval(el, a) + cq * d.cxq.eval(a);
+        let cy = self.cy_beta_per_deg * b
+            + self.cy_aileron * dail
+            + self.cy_rudder * drdr
+            + b2v * (d.cyr.eval(a) * input.r_radps + d.cyp.eval(a) * input.p_radps);
+        let cz = self.cz0.eval(a) * (1.0 - (b / self.cz_beta_scale_deg).powi(2))
+            + self.cz_elevator * (el / self.cz_elevator_norm_deg)
+            + cq * d.czq.eval(a);
+        let cl = odd(&self.cl, b, a)
+            + self.dlda.eval(b, a) * dail
+            + self.dldr.eval(b, a) * drdr
+            + b2v * (d.clr.eval(a) * input.r_radps + d.clp.eval(a) * input.p_radps);
+        let cm = self.cm.eval(el, a) + cq * d.cmq.eval(a) + cz * dx;
+        let cn = odd(&self.cn, b, a)
+            + self.dnda.eval(b, a) * dail
+            + self.dndr.eval(b, a) * drdr
+            + b2v * (d.cnr.eval(a) * input.r_radps + d.cnp.eval(a) * input.p_radps)
+            - cy * dx * chord_m / span_m;
+        AeroCoefficients {
+            cx: scale * cx,
+            cy: scale * cy,
+            cz: scale * cz,
+            cl: scale * cl,
+            cm: scale * cm,
+            cn: scale * cn,
+        }
+    }
+}

@@ -1,0 +1,95 @@
+//! The F100 engine of the book: throttle gearing, first-order power lag with an
+//! afterburner threshold, and thrust tables in altitude and Mach.
+
+use super::table::Table2;
+
+/// Engine data (power in percent, thrust in N along body +x).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Engine {
+    /// Throttle position where the gearing changes slope (military power).
+    pub throttle_break: f64,
+    /// Commanded power per unit throttle below the break, %.
+    pub gearing_low_slope_pct: f64,
+    /// Commanded power per unit throttle above the break, %.
+    pub gearing_high_slope_pct: f64,
+    /// Offset of the gearing above the break, %.
+    pub gearing_high_offset_pct: f64,
+    /// Power separating dry from afterburning operation, %.
+    pub afterburner_threshold_pct: f64,
+    /// Lag rate when both power levels are on the same side of the threshold (afterburning), 1/s.
+    pub fast_rate_per_s: f64,
+    /// Intermediate power target when lighting the afterburner, %.
+    pub target_up_pct: f64,
+    /// Intermediate power target when leaving the afterburner, %.
+    pub target_down_pct: f64,
+    /// Below this power difference the lag rate is `rate_low_per_s`, %.
+    pub dp_low_pct: f64,
+    /// Above this power difference the lag rate is `rate_high_per_s`, %.
+    pub dp_high_pct: f64,
+    /// Lag rate for small power differences, 1/s.
+    pub rate_low_per_s: f64,
+    /// Lag rate for large power differences, 1/s.
+    pub rate_high_per_s: f64,
+    /// Lag rate between the two: intercept, 1/s.
+    pub rate_mid_intercept_per_s: f64,
+    /// Lag rate between the two: slope, 1/(s·%).
+    pub rate_mid_slope_per_s_per_pct: f64,
+    /// Idle thrust (altitude m, Mach), N.
+    pub idle_n: Table2,
+    /// Military thrust (altitude m, Mach), N.
+    pub mil_n: Table2,
+    /// Maximum (afterburner) thrust (altitude m, Mach), N.
+    pub max_n: Table2,
+}
+
+impl Engine {
+    /// Commanded power (%) for throttle `throttle` in [0, 1] (the book's TGEAR).
+    pub fn gearing_pct(&self, throttle: f64) -> f64 {
+        if throttle <= self.throttle_break {
+            self.gearing_low_slope_pct * throttle
+        } else {
+            self.gearing_high_slope_pct * throttle + self.gearing_high_offset_pct
+        }
+    }
+
+    fn lag_rate(&self, dp: f64) -> f64 {
+        if dp <= self.dp_low_pct {
+            self.rate_low_per_s
+        } else if dp >= self.dp_high_pct {
+            self.rate_high_per_s
+        } else {
+            self.rate_mid_intercept_per_s + self.rate_mid_slope_per_s_per_pct * dp
+        }
+    }
+
+    /// Rate of change of the power state (%/s), the book's PDOT:
+    /// `power_pct` is the actual power, `commanded_pct` the gearing output.
+    pub fn power_rate(&self, power_pct: f64, commanded_pct: f64) -> f64 {
+        let th = self.afterburner_threshold_pct;
+        let (target, rate) = if commanded_pct >= th {
+            if power_pct >= th {
+                (commanded_pct, self.fast_rate_per_s)
+            } else {
+                (self.target_up_pct, self.lag_rate(self.target_up_pct - power_pct))
+            }
+        } else if power_pct >= th {
+            (self.target_down_pct, self.fast_rate_per_s)
+        } else {
+            (commanded_pct, self.lag_rate(commanded_pct - power_pct))
+        };
+        rate * (target - power_pct)
+    }
+
+    /// Thrust (N) at power `power_pct`, altitude `alt_m` and Mach `mach`.
+    pub fn thrust_n(&self, power_pct: f64, alt_m: f64, mach: f64) -> f64 {
+        let mil = self.mil_n.eval(alt_m, mach);
+        let th = self.afterburner_threshold_pct;
+        if power_pct < th {
+            let idle = self.idle_n.eval(alt_m, mach);
+            idle + (mil - idle) * power_pct / th
+        } else {
+            let max = self.max_n.eval(alt_m, mach);
+            mil + (max - mil) * (power_pct - th) / (100.0 - th)
+        }
+    }
+}

@@ -1,0 +1,150 @@
+//! Wind-axis quantities: α, β, μ (wind-axis bank), γ (flight-path angle), q̄, lift,
+//! drag and side force, and the exact wind-axis rates of a 6-DOF state.
+
+use nalgebra::Vector3;
+
+use super::{AirState, Loads};
+
+/// Wind-axis quantities at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindAxes {
+    /// Angle of attack, rad.
+    pub alpha_rad: f64,
+    /// Sideslip, rad.
+    pub beta_rad: f64,
+    /// Wind-axis bank angle (the bank of the velocity vector about itself), rad, (−π, π].
+    pub mu_rad: f64,
+    /// Flight-path angle, rad.
+    pub gamma_rad: f64,
+    /// Dynamic pressure, Pa.
+    pub qbar_pa: f64,
+    /// Lift (along −z wind), N.
+    pub lift_n: f64,
+    /// Drag (along −x wind), N.
+    pub drag_n: f64,
+    /// Wind-axis side force (along +y wind), N.
+    pub side_n: f64,
+}
+
+/// sin μ cos γ and cos μ cos γ as functions of (α, β, φ, θ), with their partial
+/// derivatives: `[value, d/dα, d/dβ, d/dφ, d/dθ]`.
+struct MuTerms {
+    s: [f64; 5],
+    c: [f64; 5],
+}
+
+fn mu_terms(alpha: f64, beta: f64, phi: f64, theta: f64) -> MuTerms {
+    let (sa, ca) = alpha.sin_cos();
+    let (sb, cb) = beta.sin_cos();
+    let (sp, cp) = phi.sin_cos();
+    let (st, ct) = theta.sin_cos();
+    MuTerms {
+        s: [
+            st * ca * sb + sp * ct * cb - sa * sb * cp * ct,
+            -st * sa * sb - ca * sb * cp * ct,
+            st * ca * cb - sp * ct * sb - sa * cb * cp * ct,
+            cp * ct * cb + sa * sb * sp * ct,
+            ct * ca * sb - sp * st * cb + sa * sb * cp * st,
+        ],
+        c: [st * sa + ca * cp * ct, st * ca - sa * cp * ct, 0.0, -ca * sp * ct, ct * sa - ca * cp * st],
+    }
+}
+
+/// sin γ from (α, β, φ, θ) (f16-checks.md §2.1).
+pub fn sin_gamma(alpha: f64, beta: f64, phi: f64, theta: f64) -> f64 {
+    let (sa, ca) = alpha.sin_cos();
+    let (sb, cb) = beta.sin_cos();
+    let (sp, cp) = phi.sin_cos();
+    let (st, ct) = theta.sin_cos();
+    ca * cb * st - (sp * sb + cp * sa * cb) * ct
+}
+
+/// μ from (α, β, φ, θ), in (−π, π].
+pub fn mu(alpha: f64, beta: f64, phi: f64, theta: f64) -> f64 {
+    let t = mu_terms(alpha, beta, phi, theta);
+    t.s[0].atan2(t.c[0])
+}
+
+/// Partial derivatives of μ with respect to (α, β, φ, θ).
+pub fn mu_partials(alpha: f64, beta: f64, phi: f64, theta: f64) -> [f64; 4] {
+    let t = mu_terms(alpha, beta, phi, theta);
+    let n = t.s[0] * t.s[0] + t.c[0] * t.c[0];
+    let mut d = [0.0; 4];
+    for (i, di) in d.iter_mut().enumerate() {
+        *di = (t.c[0] * t.s[i + 1] - t.s[0] * t.c[i + 1]) / n;
+    }
+    d
+}
+
+/// Airspeed, α, β and μ rates from body-axis velocity and its derivative and the
+/// Euler angles and their rates: the exact kinematics of the 6-DOF state, for any
+/// forces. Returns `[V̇, α̇, β̇, μ̇]`.
+pub fn wind_rates(
+    v_b: &Vector3<f64>,
+    v_b_dot: &Vector3<f64>,
+    phi: f64,
+    theta: f64,
+    phi_dot: f64,
+    theta_dot: f64,
+) -> [f64; 4] {
+    let (u, v, w) = (v_b[0], v_b[1], v_b[2]);
+    let (ud, vd, wd) = (v_b_dot[0], v_b_dot[1], v_b_dot[2]);
+    let vt = v_b.norm();
+    let vt_dot = (u * ud + v * vd + w * wd) / vt;
+    let alpha = w.atan2(u);
+    let beta = (v / vt).asin();
+    let alpha_dot = (u * wd - w * ud) / (u * u + w * w);
+    let beta_dot = (vt * vd - v * vt_dot) / (vt * vt * beta.cos());
+    let d = mu_partials(alpha, beta, phi, theta);
+    let mu_dot = d[0] * alpha_dot + d[1] * beta_dot + d[2] * phi_dot + d[3] * theta_dot;
+    [vt_dot, alpha_dot, beta_dot, mu_dot]
+}
+
+impl WindAxes {
+    /// Wind-axis quantities of a state with its loads (f16-checks.md §2.1).
+    pub fn new(s: &AirState, loads: &Loads) -> Self {
+        let (sa, ca) = s.alpha_rad.sin_cos();
+        let (sb, cb) = s.beta_rad.sin_cos();
+        let f = &loads.aero_force_b_n;
+        let (x, y, z) = (f[0], f[1], f[2]);
+        WindAxes {
+            alpha_rad: s.alpha_rad,
+            beta_rad: s.beta_rad,
+            mu_rad: mu(s.alpha_rad, s.beta_rad, s.phi_rad, s.theta_rad),
+            gamma_rad: sin_gamma(s.alpha_rad, s.beta_rad, s.phi_rad, s.theta_rad).clamp(-1.0, 1.0).asin(),
+            qbar_pa: loads.air.qbar_pa,
+            lift_n: x * sa - z * ca,
+            drag_n: -(ca * cb * x + sb * y + sa * cb * z),
+            side_n: -ca * sb * x + cb * y - sa * sb * z,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mu_partials_match_finite_differences() {
+        let (a, b, p, t) = (0.2, -0.1, 0.7, 0.3);
+        let d = mu_partials(a, b, p, t);
+        let h = 1e-6;
+        let fd = [
+            (mu(a + h, b, p, t) - mu(a - h, b, p, t)) / (2.0 * h),
+            (mu(a, b + h, p, t) - mu(a, b - h, p, t)) / (2.0 * h),
+            (mu(a, b, p + h, t) - mu(a, b, p - h, t)) / (2.0 * h),
+            (mu(a, b, p, t + h) - mu(a, b, p, t - h)) / (2.0 * h),
+        ];
+        for i in 0..4 {
+            assert!((d[i] - fd[i]).abs() < 1e-8, "partial {i}: {} vs {}", d[i], fd[i]);
+        }
+    }
+
+    #[test]
+    fn wings_level_zero_sideslip_has_zero_mu_and_gamma_theta_minus_alpha() {
+        assert_eq!(mu(0.1, 0.0, 0.0, 0.1), 0.0);
+        assert!((sin_gamma(0.1, 0.0, 0.0, 0.25).asin() - 0.15).abs() < 1e-14);
+        // banked with zero alpha and beta: mu = phi
+        assert!((mu(0.0, 0.0, 0.6, 0.0) - 0.6).abs() < 1e-14);
+    }
+}

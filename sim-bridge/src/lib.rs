@@ -1,0 +1,19 @@
+//! `sim-bridge`: the bundled aircraft — a nonlinear 6-DOF F-16 (Stevens & Lewis)
+//! on a flat Earth, and (in later modules) its MAVLink HIL endpoint.
+//!
+//! # Layout
+//! - [`airframe`]: the airframe file, tables, atmosphere, engine, aerodynamics,
+//!   wind-axis quantities and the strict-feedback f1, g1, g1⁻¹, f2, g2.
+//! - [`dynamics`]: rigid-body equations (quaternion attitude, NED) and the book's
+//!   13-state view.
+//! - [`sim`]: the executive — actuators, disturbances, integrator, state delay.
+//! - [`trim`]: level, turning and pull-up trim.
+//! - [`cli`]: the `sim-bridge` command line (the binary is a thin wrapper).
+//!
+//! SI units and radians at every public interface.
+
+pub mod airframe;
+pub mod cli;
+pub mod dynamics;
+pub mod sim;
+pub mod trim;

@@ -1,0 +1,458 @@
+//! The simulator executive: one frame at a time, in a fixed documented order.
+//!
+//! Each [`Simulator::step`] takes the command for the coming frame and
+//! 1. sanitises it (a non-finite command is refused and the last one held),
+//! 2. without actuator lag, moves the surfaces toward the position-limited command at the rate limit,
+//! 3. integrates the body, engine and (with lag) actuator states over the frame
+//!    in `substeps` steps of the configured integrator, the disturbance evaluated
+//!    at every stage time, renormalising the attitude quaternion after each step,
+//! 4. advances the frame counter (time is `frame · frame_s`, never accumulated),
+//! 5. records the truth [`Observation`] and returns the one `state_delay_s` old.
+
+use std::collections::VecDeque;
+
+use nalgebra::{SVector, UnitQuaternion, Vector3};
+
+use crate::airframe::{AirState, Airframe, Surfaces, WindAxes};
+use crate::dynamics::{self, BodyDerivative, BodyState, BookState, ChannelDisturbance, Physics};
+
+/// Numerical integrator of the continuous states.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Integrator {
+    /// Classic fourth-order Runge–Kutta.
+    #[default]
+    Rk4,
+    /// Forward Euler (first order; for comparison only).
+    Euler,
+}
+
+/// Surface actuators: position limit, rate limit and an optional first-order lag,
+/// per channel in the order [aileron, elevator, rudder].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActuatorConfig {
+    /// Position limit (symmetric), rad.
+    pub limit_rad: Vector3<f64>,
+    /// Rate limit, rad/s.
+    pub rate_limit_radps: Vector3<f64>,
+    /// First-order lag bandwidth 1/τ, rad/s; `None` for no lag.
+    pub lag_bandwidth_radps: Option<f64>,
+}
+
+impl Default for ActuatorConfig {
+    /// The paper's ±25° on all three surfaces, 60°/s, and the F-16's 20.2 rad/s lag.
+    fn default() -> Self {
+        ActuatorConfig {
+            limit_rad: Vector3::repeat(25f64.to_radians()),
+            rate_limit_radps: Vector3::repeat(60f64.to_radians()),
+            lag_bandwidth_radps: Some(20.2),
+        }
+    }
+}
+
+/// The paper's disturbance: `sin(ω t) · amplitude` on each strict-feedback channel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DisturbanceConfig {
+    /// Whether it acts.
+    pub enabled: bool,
+    /// Amplitude on [α̇, β̇, μ̇], rad/s.
+    pub x1_amplitude: Vector3<f64>,
+    /// Amplitude on [ṗ, q̇, ṙ], rad/s².
+    pub x2_amplitude: Vector3<f64>,
+    /// Angular frequency ω, rad/s.
+    pub frequency_radps: f64,
+}
+
+impl Default for DisturbanceConfig {
+    /// Off, with the paper's shape sin(πt)·[0.05, 0.01, 0.05] when switched on.
+    fn default() -> Self {
+        DisturbanceConfig {
+            enabled: false,
+            x1_amplitude: Vector3::new(0.05, 0.01, 0.05),
+            x2_amplitude: Vector3::new(0.05, 0.01, 0.05),
+            frequency_radps: std::f64::consts::PI,
+        }
+    }
+}
+
+impl DisturbanceConfig {
+    /// The disturbance at time `t_s`.
+    pub fn at(&self, t_s: f64) -> ChannelDisturbance {
+        if !self.enabled {
+            return ChannelDisturbance::default();
+        }
+        let s = (self.frequency_radps * t_s).sin();
+        ChannelDisturbance { x1: self.x1_amplitude * s, x2: self.x2_amplitude * s }
+    }
+}
+
+/// Simulator settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimConfig {
+    /// Frame length (one command, one observation), s.
+    pub frame_s: f64,
+    /// Integration step inside a frame, s (must divide the frame).
+    pub substep_s: f64,
+    /// Integrator.
+    pub integrator: Integrator,
+    /// Surface actuators.
+    pub actuators: ActuatorConfig,
+    /// Disturbance on the strict-feedback channels.
+    pub disturbance: DisturbanceConfig,
+    /// Age of the observation returned by [`Simulator::step`], s (rounded to frames).
+    pub state_delay_s: f64,
+    /// Centre of gravity, fraction of the chord, positive aft.
+    pub xcg_chord: f64,
+    /// Which physical effects act.
+    pub physics: Physics,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            frame_s: 0.005,
+            substep_s: 0.001,
+            integrator: Integrator::Rk4,
+            actuators: ActuatorConfig::default(),
+            disturbance: DisturbanceConfig::default(),
+            state_delay_s: 0.0,
+            xcg_chord: 0.35,
+            physics: Physics::default(),
+        }
+    }
+}
+
+/// A refused simulator setting.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimConfigError {
+    /// A setting is out of its valid range.
+    #[error("invalid simulator setting {name} = {value}: {reason}")]
+    Invalid {
+        /// The setting.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// Why.
+        reason: &'static str,
+    },
+}
+
+impl SimConfig {
+    /// Checks the settings; returns the number of substeps per frame.
+    pub fn validate(&self) -> Result<usize, SimConfigError> {
+        let bad = |name, value, reason| Err(SimConfigError::Invalid { name, value, reason });
+        if !(self.frame_s.is_finite() && self.frame_s > 0.0 && self.frame_s <= 1.0) {
+            return bad("frame_s", self.frame_s, "must be in (0, 1] s");
+        }
+        if !(self.substep_s.is_finite() && self.substep_s > 0.0 && self.substep_s <= self.frame_s) {
+            return bad("substep_s", self.substep_s, "must be in (0, frame_s]");
+        }
+        let n = (self.frame_s / self.substep_s).round();
+        if (n * self.substep_s - self.frame_s).abs() > 1e-9 * self.frame_s {
+            return bad("substep_s", self.substep_s, "must divide frame_s into a whole number of steps");
+        }
+        if !(self.state_delay_s.is_finite() && (0.0..=1.0).contains(&self.state_delay_s)) {
+            return bad("state_delay_s", self.state_delay_s, "must be in [0, 1] s");
+        }
+        if !(self.xcg_chord.is_finite() && (0.0..=1.0).contains(&self.xcg_chord)) {
+            return bad("xcg_chord", self.xcg_chord, "must be in [0, 1]");
+        }
+        let a = &self.actuators;
+        for i in 0..3 {
+            if !(a.limit_rad[i].is_finite() && a.limit_rad[i] > 0.0) {
+                return bad("actuators.limit_rad", a.limit_rad[i], "must be finite and > 0");
+            }
+            if a.rate_limit_radps[i].is_nan() || a.rate_limit_radps[i] <= 0.0 {
+                return bad("actuators.rate_limit_radps", a.rate_limit_radps[i], "must be > 0");
+            }
+        }
+        if let Some(w) = a.lag_bandwidth_radps {
+            if !(w.is_finite() && w > 0.0) {
+                return bad("actuators.lag_bandwidth_radps", w, "must be finite and > 0");
+            }
+        }
+        let d = &self.disturbance;
+        if !(d.frequency_radps.is_finite() && d.x1_amplitude.iter().chain(d.x2_amplitude.iter()).all(|v| v.is_finite()))
+        {
+            return bad("disturbance", d.frequency_radps, "amplitudes and frequency must be finite");
+        }
+        Ok(n as usize)
+    }
+}
+
+/// What the aircraft is told for one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Command {
+    /// Throttle, 0..1 (clamped).
+    pub throttle: f64,
+    /// Commanded surface positions, rad (clamped to the actuator limits).
+    pub surfaces: Surfaces,
+}
+
+impl Command {
+    fn is_finite(&self) -> bool {
+        self.throttle.is_finite() && self.surfaces.to_vector().iter().all(|v| v.is_finite())
+    }
+}
+
+/// The truth at one instant, as the simulator knows it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    /// Simulation time, s.
+    pub t_s: f64,
+    /// Frame number (time = frame · frame_s).
+    pub frame: u64,
+    /// Rigid-body and engine state.
+    pub body: BodyState,
+    /// The airframe model's view of it.
+    pub air: AirState,
+    /// The book's 13-state view (heading and position included).
+    pub book: BookState,
+    /// Wind-axis quantities.
+    pub wind: WindAxes,
+    /// Actual surface positions, rad.
+    pub surfaces: Surfaces,
+    /// Throttle applied, 0..1.
+    pub throttle: f64,
+    /// True [α̇, β̇, μ̇], disturbance included, rad/s.
+    pub x1_dot: Vector3<f64>,
+    /// True [ṗ, q̇, ṙ], disturbance included, rad/s².
+    pub x2_dot: Vector3<f64>,
+    /// The disturbance acting now.
+    pub disturbance: ChannelDisturbance,
+    /// Specific force (what an accelerometer at the c.g. reads), body axes, m/s².
+    pub specific_force_b_mps2: Vector3<f64>,
+}
+
+const NX: usize = 17;
+type Packed = SVector<f64, NX>;
+
+fn pack(b: &BodyState, surf: &Vector3<f64>) -> Packed {
+    let q = b.q_ned_from_body.into_inner();
+    let mut x = Packed::zeros();
+    x.fixed_rows_mut::<3>(0).copy_from(&b.pos_ned_m);
+    x.fixed_rows_mut::<3>(3).copy_from(&b.v_body_mps);
+    x[6] = q.w;
+    x[7] = q.i;
+    x[8] = q.j;
+    x[9] = q.k;
+    x.fixed_rows_mut::<3>(10).copy_from(&b.omega_b_radps);
+    x[13] = b.power_pct;
+    x.fixed_rows_mut::<3>(14).copy_from(surf);
+    x
+}
+
+fn unpack(x: &Packed) -> (BodyState, Vector3<f64>) {
+    let q = nalgebra::Quaternion::new(x[6], x[7], x[8], x[9]);
+    (
+        BodyState {
+            pos_ned_m: x.fixed_rows::<3>(0).into_owned(),
+            v_body_mps: x.fixed_rows::<3>(3).into_owned(),
+            q_ned_from_body: UnitQuaternion::new_normalize(q),
+            omega_b_radps: x.fixed_rows::<3>(10).into_owned(),
+            power_pct: x[13],
+        },
+        x.fixed_rows::<3>(14).into_owned(),
+    )
+}
+
+/// The simulated aircraft.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    airframe: Airframe,
+    config: SimConfig,
+    substeps: usize,
+    delay_frames: usize,
+    frame: u64,
+    body: BodyState,
+    surfaces: Vector3<f64>,
+    command: Command,
+    rejected_commands: u64,
+    history: VecDeque<Observation>,
+}
+
+impl Simulator {
+    /// A simulator starting at `body` with the surfaces at `surfaces` and the
+    /// command `command` (usually the trim).
+    pub fn new(
+        airframe: Airframe,
+        config: SimConfig,
+        body: BodyState,
+        command: Command,
+    ) -> Result<Self, SimConfigError> {
+        let substeps = config.validate()?;
+        let delay_frames = (config.state_delay_s / config.frame_s).round() as usize;
+        let mut sim = Simulator {
+            airframe,
+            config,
+            substeps,
+            delay_frames,
+            frame: 0,
+            body,
+            surfaces: Vector3::zeros(),
+            command: Command::default(),
+            rejected_commands: 0,
+            history: VecDeque::with_capacity(delay_frames + 2),
+        };
+        sim.command = sim.limited(&command);
+        sim.surfaces = sim.command.surfaces.to_vector();
+        let obs = sim.observe();
+        sim.history.push_back(obs);
+        Ok(sim)
+    }
+
+    /// The airframe flown.
+    pub fn airframe(&self) -> &Airframe {
+        &self.airframe
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// Simulation time, s.
+    pub fn time_s(&self) -> f64 {
+        self.frame as f64 * self.config.frame_s
+    }
+
+    /// Frames flown.
+    pub fn frame(&self) -> u64 {
+        self.frame
+    }
+
+    /// Commands refused because they were not finite.
+    pub fn rejected_commands(&self) -> u64 {
+        self.rejected_commands
+    }
+
+    /// The command in force.
+    pub fn command(&self) -> Command {
+        self.command
+    }
+
+    fn limited(&self, c: &Command) -> Command {
+        let lim = &self.config.actuators.limit_rad;
+        let u = c.surfaces.to_vector();
+        let u = Vector3::new(u[0].clamp(-lim[0], lim[0]), u[1].clamp(-lim[1], lim[1]), u[2].clamp(-lim[2], lim[2]));
+        Command { throttle: c.throttle.clamp(0.0, 1.0), surfaces: Surfaces::from_vector(&u) }
+    }
+
+    fn derivative(&self, t: f64, x: &Packed) -> (Packed, BodyDerivative) {
+        let (body, surf) = unpack(x);
+        let surfaces = Surfaces::from_vector(&surf);
+        let d = self.config.disturbance.at(t);
+        let dx = dynamics::derivative(
+            &self.airframe,
+            &self.config.physics,
+            self.config.xcg_chord,
+            &body,
+            &surfaces,
+            self.command.throttle,
+            &d,
+        );
+        let mut surf_dot = Vector3::zeros();
+        if let Some(w) = self.config.actuators.lag_bandwidth_radps {
+            let cmd = self.command.surfaces.to_vector();
+            let rl = &self.config.actuators.rate_limit_radps;
+            for i in 0..3 {
+                surf_dot[i] = (w * (cmd[i] - surf[i])).clamp(-rl[i], rl[i]);
+            }
+        }
+        let mut out = Packed::zeros();
+        out.fixed_rows_mut::<3>(0).copy_from(&dx.pos_ned_dot);
+        out.fixed_rows_mut::<3>(3).copy_from(&dx.v_body_dot);
+        out[6] = dx.q_dot.w;
+        out[7] = dx.q_dot.i;
+        out[8] = dx.q_dot.j;
+        out[9] = dx.q_dot.k;
+        out.fixed_rows_mut::<3>(10).copy_from(&dx.omega_b_dot);
+        out[13] = dx.power_dot;
+        out.fixed_rows_mut::<3>(14).copy_from(&surf_dot);
+        (out, dx)
+    }
+
+    /// The truth now (not delayed).
+    pub fn observe(&self) -> Observation {
+        let t = self.time_s();
+        let x = pack(&self.body, &self.surfaces);
+        let (_, dx) = self.derivative(t, &x);
+        let (book_dot, mu_dot) = BookState::rates(&self.body, &dx);
+        let air = self.body.air_state();
+        let surfaces = Surfaces::from_vector(&self.surfaces);
+        let loads = dx.loads.unwrap_or_else(|| self.airframe.loads(&air, &surfaces, self.config.xcg_chord));
+        let mut force = Vector3::zeros();
+        if self.config.physics.aerodynamics {
+            force += loads.aero_force_b_n;
+        }
+        if self.config.physics.thrust {
+            force[0] += loads.thrust_n;
+        }
+        Observation {
+            t_s: t,
+            frame: self.frame,
+            body: self.body,
+            air,
+            book: BookState::from_body(&self.body),
+            wind: WindAxes::new(&air, &loads),
+            surfaces,
+            throttle: self.command.throttle,
+            x1_dot: Vector3::new(book_dot.alpha_rad, book_dot.beta_rad, mu_dot),
+            x2_dot: dx.omega_b_dot,
+            disturbance: self.config.disturbance.at(t),
+            specific_force_b_mps2: force / self.airframe.mass.mass_kg,
+        }
+    }
+
+    /// Flies one frame with `command` and returns the observation `state_delay_s` old
+    /// (the newest one when the delay is zero).
+    pub fn step(&mut self, command: &Command) -> Observation {
+        if command.is_finite() {
+            self.command = self.limited(command);
+        } else {
+            self.rejected_commands += 1;
+            tracing::warn!(?command, "non-finite command refused; holding the last one");
+        }
+        if self.config.actuators.lag_bandwidth_radps.is_none() {
+            let cmd = self.command.surfaces.to_vector();
+            let max = self.config.actuators.rate_limit_radps * self.config.frame_s;
+            for i in 0..3 {
+                self.surfaces[i] += (cmd[i] - self.surfaces[i]).clamp(-max[i], max[i]);
+            }
+        }
+        let h = self.config.frame_s / self.substeps as f64;
+        let t0 = self.time_s();
+        let mut x = pack(&self.body, &self.surfaces);
+        for k in 0..self.substeps {
+            let t = t0 + k as f64 * h;
+            x = match self.config.integrator {
+                Integrator::Euler => x + self.derivative(t, &x).0 * h,
+                Integrator::Rk4 => {
+                    let k1 = self.derivative(t, &x).0;
+                    let k2 = self.derivative(t + 0.5 * h, &(x + k1 * (0.5 * h))).0;
+                    let k3 = self.derivative(t + 0.5 * h, &(x + k2 * (0.5 * h))).0;
+                    let k4 = self.derivative(t + h, &(x + k3 * h)).0;
+                    x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
+                }
+            };
+            // renormalise the attitude
+            let (b, s) = unpack(&x);
+            x = pack(&b, &s);
+        }
+        let (body, surfaces) = unpack(&x);
+        self.body = body;
+        self.surfaces = surfaces;
+        self.frame += 1;
+        let obs = self.observe();
+        if self.history.len() > self.delay_frames {
+            self.history.pop_front();
+        }
+        self.history.push_back(obs);
+        self.history[0]
+    }
+
+    /// Replaces the state (for tests and resets); keeps time and command.
+    pub fn set_body(&mut self, body: BodyState) {
+        self.body = body;
+    }
+}

@@ -1,0 +1,1 @@
+//! Pure controller math (see the crate docs).

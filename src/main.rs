@@ -1,0 +1,4 @@
+//! `cfbs` binary: a thin clap front end over the library.
+fn main() -> anyhow::Result<()> {
+    Ok(())
+}
