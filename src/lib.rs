@@ -8,4 +8,7 @@
 //!
 //! The simulated aircraft, its nominal model and the wire live in [`sim_bridge`].
 
+pub mod cli;
 pub mod control;
+pub mod params;
+pub mod scenario;

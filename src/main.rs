@@ -1,4 +1,19 @@
-//! `cfbs` binary: a thin clap front end over the library.
-fn main() -> anyhow::Result<()> {
-    Ok(())
+//! `cfbs` binary: clap → [`cfbs::cli::run`].
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = cfbs::cli::Cli::parse();
+    match cfbs::cli::run(cli, &mut std::io::stdout().lock()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("cfbs: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }

@@ -9,7 +9,6 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use cfbs::control::{
     AdaptationConfig, BlockConfig, BlockModel, Cfbs, CfbsConfig, CfbsInput, CommandFilterConfig, Prefilter,
@@ -19,17 +18,25 @@ use nalgebra::{Matrix3, Vector3};
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
 thread_local! {
-    // only the measuring thread counts (the test harness may allocate on other threads)
+    // only the measuring thread counts (tests run in parallel on other threads)
     static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
 }
 
 fn note() {
     if COUNTING.try_with(Cell::get).unwrap_or(false) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        let _ = ALLOCATIONS.try_with(|a| a.set(a.get() + 1));
     }
+}
+
+/// Allocations made by `f` on this thread.
+fn count(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.with(Cell::get);
+    COUNTING.with(|c| c.set(true));
+    f();
+    COUNTING.with(|c| c.set(false));
+    ALLOCATIONS.with(Cell::get) - before
 }
 
 unsafe impl GlobalAlloc for Counting {
@@ -127,17 +134,45 @@ fn ten_thousand_steps_allocate_nothing() {
     };
 
     run(100, 0); // warm up
-    COUNTING.with(|c| c.set(true));
-    run(10_000, 100);
-    COUNTING.with(|c| c.set(false));
-    let n = ALLOCATIONS.load(Ordering::Relaxed);
+    let n = count(|| run(10_000, 100));
     assert_eq!(n, 0, "{n} allocations in 10 000 steps");
     assert_eq!(faults, 0, "the closed loop should stay finite");
     // the counter itself works
-    COUNTING.with(|c| c.set(true));
-    std::hint::black_box(Vec::<u8>::with_capacity(16));
-    COUNTING.with(|c| c.set(false));
-    assert!(ALLOCATIONS.load(Ordering::Relaxed) > n, "the counting allocator saw nothing");
+    assert!(
+        count(|| drop(std::hint::black_box(Vec::<u8>::with_capacity(16)))) > 0,
+        "the counting allocator saw nothing"
+    );
     assert!(ctrl.status().w_norm[0] > 0.0, "adaptation was exercised");
     assert!(x[0].iter().all(|v| v.is_finite() && v.abs() < 1.0), "plant stayed bounded: {:?}", x[0]);
+}
+
+/// The aircraft controller (nominal F-16 model, prefilter, airspeed hold included)
+/// allocates nothing per step either.
+#[test]
+fn aircraft_controller_steps_allocate_nothing() {
+    use cfbs::control::aircraft::{AircraftController, AircraftSettings, Measurement, Setpoint, TrimPoint};
+    let airframe = sim_bridge::airframe::Airframe::f16();
+    for settings in [AircraftSettings::default(), AircraftSettings::paper()] {
+        let mut ctl = AircraftController::new(settings, &airframe, TrimPoint::default()).expect("controller");
+        let mut m = Measurement {
+            vt_mps: 238.9,
+            alpha_rad: 0.01,
+            beta_rad: 0.0,
+            phi_rad: 0.0,
+            theta_rad: 0.01,
+            omega_b_radps: Vector3::zeros(),
+            alt_m: 3048.0,
+        };
+        let sp = Setpoint { alpha_rad: 0.05, beta_rad: 0.0, mu_rad: 0.3, airspeed_mps: 240.0 };
+        ctl.update(&m, &sp, 0.005);
+        let n = count(|| {
+            for k in 0..10_000 {
+                m.alpha_rad = 0.01 + 0.01 * (f64::from(k) * 0.01).sin();
+                m.phi_rad = 0.2 * (f64::from(k) * 0.003).sin();
+                std::hint::black_box(ctl.update(&m, &sp, 0.005));
+            }
+        });
+        assert_eq!(n, 0, "{n} allocations in 10 000 aircraft-controller steps");
+        assert!(ctl.status().core.w_norm[0] > 0.0, "adaptation was exercised");
+    }
 }

@@ -70,6 +70,8 @@ pub struct Adaptation<const L: usize, const N: usize> {
     cfg: AdaptationConfig<L>,
     w: SMatrix<f64, L, N>,
     frozen: bool,
+    /// Per-output-channel gain Γ (the update is Ŵ̇ = Ξ(ζeᵀΓ − σŴ); Γ = I in the paper).
+    channel_gain: SVector<f64, N>,
 }
 
 impl<const L: usize, const N: usize> Adaptation<L, N> {
@@ -79,7 +81,7 @@ impl<const L: usize, const N: usize> Adaptation<L, N> {
     /// See [`AdaptationConfig::validate`].
     pub fn new(cfg: AdaptationConfig<L>) -> Result<Self, ConfigError> {
         cfg.validate()?;
-        Ok(Self { cfg, w: SMatrix::zeros(), frozen: false })
+        Ok(Self { cfg, w: SMatrix::zeros(), frozen: false, channel_gain: SVector::repeat(1.0) })
     }
 
     /// The settings.
@@ -128,6 +130,18 @@ impl<const L: usize, const N: usize> Adaptation<L, N> {
         self.frozen = frozen;
     }
 
+    /// Sets the per-channel gain Γ (each finite and ≥ 0; 0 stops learning that channel).
+    ///
+    /// # Errors
+    /// [`ConfigError::NonPositive`] for a negative or non-finite entry; unchanged on error.
+    pub fn set_channel_gain(&mut self, gamma: SVector<f64, N>) -> Result<(), ConfigError> {
+        if let Some(&g) = gamma.iter().find(|g| !(g.is_finite() && **g >= 0.0)) {
+            return Err(ConfigError::NonPositive { what: "channel adaptation gain", value: g });
+        }
+        self.channel_gain = gamma;
+        Ok(())
+    }
+
     /// Whether adaptation is paused.
     pub fn is_frozen(&self) -> bool {
         self.frozen
@@ -143,7 +157,7 @@ impl<const L: usize, const N: usize> Adaptation<L, N> {
             let decay = (-xi * self.cfg.sigma * dt).exp();
             let drive = dt * xi * zeta[j];
             for ch in 0..N {
-                self.w[(j, ch)] = decay * self.w[(j, ch)] + drive * e[ch];
+                self.w[(j, ch)] = decay * self.w[(j, ch)] + drive * self.channel_gain[ch] * e[ch];
             }
         }
         self.project();

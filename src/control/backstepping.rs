@@ -425,6 +425,14 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
         self.weights[i].set_config(cfg)
     }
 
+    /// Sets block `i`'s per-channel adaptation gain Γ (Ŵ̇ = Ξ(ζeᵀΓ − σŴ)), keeping state.
+    ///
+    /// # Errors
+    /// [`ConfigError::NonPositive`] for a negative or non-finite entry.
+    pub fn set_channel_gain(&mut self, i: usize, gamma: SVector<f64, N>) -> Result<(), ConfigError> {
+        self.weights[i].set_channel_gain(gamma)
+    }
+
     /// Sets block `i`'s σ-modification, keeping Ŵ. Panics if `i ≥ B`.
     ///
     /// # Errors

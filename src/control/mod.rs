@@ -16,9 +16,11 @@
 //! The aircraft layer supplies f_i, g_i, g_i⁻¹ per step through [`BlockModel`].
 
 pub mod adaptation;
+pub mod aircraft;
 pub mod backstepping;
 pub mod command_filter;
 pub mod compensator;
+pub mod pid;
 pub mod prefilter;
 pub mod rbf;
 

@@ -1,0 +1,587 @@
+//! The aircraft controller: the paper's two-block CFBS with x1 = [α, β, μ],
+//! x2 = [p, q, r], u = [δa, δe, δr], over a nominal model built on
+//! [`sim_bridge::airframe`] with a known aerodynamic error (its `aero_scale`), plus an
+//! airspeed-hold PI on throttle.
+//!
+//! A plain struct: [`AircraftController::update`] takes the measurement, the
+//! setpoint and dt and returns the surfaces and throttle; [`AircraftStatus`] is the
+//! snapshot for logging. No I/O, no clock, no allocation per step. A non-finite
+//! result resets the adaptation and commands trim, loudly (a `tracing` error and
+//! [`AircraftOutput::fault`]).
+//!
+//! The RBF networks have [`NODES`] nodes each (the paper's 8); their inputs are
+//! either the paper's tracking errors or the normalised flight state [α, β, V]
+//! that the model error Δ actually depends on ([`NnInput`]).
+
+use nalgebra::{SVector, Vector3};
+use sim_bridge::airframe::{AirState, Airframe, Engine, StrictFeedback, Surfaces};
+
+use super::{
+    AdaptationConfig, BlockConfig, BlockModel, Cfbs, CfbsConfig, CfbsInput, CfbsStatus, CommandFilterConfig,
+    ConfigError, Prefilter, PrefilterKind, Rbf, StepError, UpdateLaw,
+};
+
+/// RBF nodes per network.
+pub const NODES: usize = 8;
+
+type Core = Cfbs<2, 3, 3, NODES>;
+
+/// What the RBF networks see.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum NnInput {
+    /// The paper: each block's tracking error x̃i (rad, rad/s), centres on the diagonal
+    /// of (−c, c)³.
+    #[default]
+    TrackingError,
+    /// The flight state [α, β, V] normalised to the envelope ((x − mid)/half-range), centres on a
+    /// 2×2×2 grid at ±c.
+    State,
+}
+
+/// Every tunable of the aircraft controller (SI units, radians). The parameter table in
+/// `cfbs::params` binds each field to a named parameter with its range and doc.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AircraftSettings {
+    /// Outer-loop gain k1, 1/s.
+    pub k1: f64,
+    /// Inner-loop gain k2, 1/s.
+    pub k2: f64,
+    /// Ξ1 diagonal (NN1 adaptation gains).
+    pub xi1: [f64; NODES],
+    /// Ξ2 diagonal (NN2 adaptation gains).
+    pub xi2: [f64; NODES],
+    /// NN1 per-channel learning gain Γ1 on [α, β, μ] (1 = the paper).
+    pub nn1_channel_gain: [f64; 3],
+    /// NN2 per-channel learning gain Γ2 on [p, q, r] (1 = the paper).
+    pub nn2_channel_gain: [f64; 3],
+    /// σ-modification of NN1.
+    pub sigma1: f64,
+    /// σ-modification of NN2.
+    pub sigma2: f64,
+    /// Frobenius-norm bound on Ŵ1 and Ŵ2.
+    pub w_max: f64,
+    /// RBF width b (both networks), in input units.
+    pub rbf_width: f64,
+    /// RBF centre extent c (diagonal of (−c, c)³ or grid at ±c), input units.
+    pub rbf_centre: f64,
+    /// Network inputs.
+    pub nn_input: NnInput,
+    /// Update law: e = x̃ (paper eq. 8) or e = z (the proof).
+    pub update_law: UpdateLaw,
+    /// Command filter natural frequency ω, rad/s.
+    pub filter_omega: f64,
+    /// Command filter damping ζ.
+    pub filter_zeta: f64,
+    /// Command filter magnitude limit on [p, q, r] commands, rad/s.
+    pub filter_rate_cmd_limit: f64,
+    /// Command filter rate limit on [p, q, r] commands, rad/s².
+    pub filter_accel_limit: f64,
+    /// Reference prefilter order.
+    pub prefilter: PrefilterKind,
+    /// Reference prefilter time constant τ, s.
+    pub prefilter_tau: f64,
+    /// Compensate actuator saturation in ξ2 (u_sat − u).
+    pub saturation_compensation: bool,
+    /// Aerodynamic scale of the nominal model (2 = the paper's 100 % error).
+    pub aero_scale: f64,
+    /// Surface limits [δa, δe, δr], rad.
+    pub surface_limit: [f64; 3],
+    /// Envelope: α range, rad.
+    pub alpha_min: f64,
+    /// Envelope: α range, rad.
+    pub alpha_max: f64,
+    /// Envelope: |β| limit, rad.
+    pub beta_max: f64,
+    /// Envelope: |μ| limit, rad.
+    pub mu_max: f64,
+    /// Envelope: airspeed range, m/s.
+    pub airspeed_min: f64,
+    /// Envelope: airspeed range, m/s.
+    pub airspeed_max: f64,
+    /// Airspeed hold: proportional gain, throttle per m/s.
+    pub airspeed_kp: f64,
+    /// Airspeed hold: integral gain, throttle per m.
+    pub airspeed_ki: f64,
+    /// c.g. the nominal model assumes, fraction of chord.
+    pub xcg: f64,
+}
+
+impl AircraftSettings {
+    /// The paper's exact settings (k1 = 8, k2 = 6, its Ξ1, Ξ2, 8 centres on the diagonal
+    /// of (−0.5, 0.5)³, width 1, e = x̃, first-order prefilter, 100 % aero error).
+    pub fn paper() -> Self {
+        AircraftSettings {
+            k1: 8.0,
+            k2: 6.0,
+            xi1: [0.5; NODES],
+            xi2: [1e-2, 1e-2, 1e-2, 1e-2, 1e-1, 1e-2, 1e-1, 1e-1],
+            nn1_channel_gain: [1.0; 3],
+            nn2_channel_gain: [1.0; 3],
+            sigma1: 0.01,
+            sigma2: 0.01,
+            w_max: 10.0,
+            rbf_width: 1.0,
+            rbf_centre: 0.5,
+            nn_input: NnInput::TrackingError,
+            update_law: UpdateLaw::TrackingError,
+            filter_omega: 40.0,
+            filter_zeta: 0.8,
+            filter_rate_cmd_limit: 90f64.to_radians(),
+            filter_accel_limit: 600f64.to_radians(),
+            prefilter: PrefilterKind::FirstOrder,
+            prefilter_tau: 0.5,
+            saturation_compensation: false,
+            aero_scale: 2.0,
+            surface_limit: [25f64.to_radians(); 3],
+            alpha_min: -5f64.to_radians(),
+            alpha_max: 25f64.to_radians(),
+            beta_max: 10f64.to_radians(),
+            mu_max: 80f64.to_radians(),
+            airspeed_min: 120.0,
+            airspeed_max: 320.0,
+            airspeed_kp: 0.05,
+            airspeed_ki: 0.01,
+            xcg: 0.35,
+        }
+    }
+}
+
+impl Default for AircraftSettings {
+    /// Our tuned defaults: measured on `params/scenarios/paper.toml` (see
+    /// `params/default.toml` for the figures and the reason behind each departure
+    /// from the paper).
+    fn default() -> Self {
+        AircraftSettings {
+            // k2 > k1, as the paper itself advises; the nominal g2 is twice the true one,
+            // so the inner loop really runs at k2/2.
+            k1: 10.0,
+            k2: 25.0,
+            // NN1 learns fast (with Ξ1 = 0.5 it is a slow integrator and barely helps);
+            // it learns α and β, but not μ (learning μ made roll reversals worse).
+            xi1: [10.0; NODES],
+            nn1_channel_gain: [1.0, 1.0, 0.0],
+            sigma1: 0.1,
+            // NN2 as in the paper: measured to neither help nor hurt.
+            xi2: [1e-2, 1e-2, 1e-2, 1e-2, 1e-1, 1e-2, 1e-1, 1e-1],
+            nn2_channel_gain: [1.0; 3],
+            sigma2: 0.01,
+            update_law: UpdateLaw::Compensated,
+            filter_omega: 80.0,
+            prefilter: PrefilterKind::SecondOrder,
+            // the same 10–90 % rise time (1.1 s) as the paper preset's first-order 0.5 s
+            prefilter_tau: 0.33,
+            saturation_compensation: true,
+            ..AircraftSettings::paper()
+        }
+    }
+}
+
+/// What the controller measures (SI, rad). μ is derived from α, β, φ, θ.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement {
+    /// True airspeed, m/s.
+    pub vt_mps: f64,
+    /// Angle of attack, rad.
+    pub alpha_rad: f64,
+    /// Sideslip, rad.
+    pub beta_rad: f64,
+    /// Roll (Euler), rad.
+    pub phi_rad: f64,
+    /// Pitch (Euler), rad.
+    pub theta_rad: f64,
+    /// Body rates, rad/s.
+    pub omega_b_radps: Vector3<f64>,
+    /// Altitude, m.
+    pub alt_m: f64,
+}
+
+/// The commanded aerodynamic angles and airspeed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Setpoint {
+    /// α command, rad.
+    pub alpha_rad: f64,
+    /// β command, rad.
+    pub beta_rad: f64,
+    /// μ command, rad.
+    pub mu_rad: f64,
+    /// Airspeed command, m/s.
+    pub airspeed_mps: f64,
+}
+
+/// The trim the controller falls back to.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TrimPoint {
+    /// Surfaces, rad.
+    pub surfaces: Surfaces,
+    /// Throttle, 0..1.
+    pub throttle: f64,
+}
+
+/// One step's output.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AircraftOutput {
+    /// Surfaces after the limits, rad.
+    pub surfaces: Surfaces,
+    /// Throttle, 0..1.
+    pub throttle: f64,
+    /// Which surfaces hit their limit.
+    pub saturated: [bool; 3],
+    /// The step faulted (non-finite): these are the trim values.
+    pub fault: bool,
+}
+
+/// Snapshot for logging and telemetry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AircraftStatus {
+    /// The core's status (x̃, z, ξ, α, Δ̂, ‖Ŵ‖, x_c, ẋ_c, u).
+    pub core: CfbsStatus<2, 3>,
+    /// Measured x1 = [α, β, μ], rad.
+    pub x1: Vector3<f64>,
+    /// Measured x2 = [p, q, r], rad/s.
+    pub x2: Vector3<f64>,
+    /// The setpoint after the envelope clamp, rad.
+    pub command: Vector3<f64>,
+    /// Prefiltered command yc and ẏc.
+    pub yc: Vector3<f64>,
+    /// ẏc, rad/s.
+    pub yc_dot: Vector3<f64>,
+    /// The nominal model used this step.
+    pub model: Option<StrictFeedback>,
+    /// Surfaces before the limits, rad.
+    pub u_raw: Vector3<f64>,
+    /// The last output.
+    pub output: AircraftOutput,
+    /// The setpoint was clamped to the envelope this step.
+    pub clamped: bool,
+    /// Faults since construction.
+    pub faults: u64,
+}
+
+/// The aircraft controller.
+#[derive(Debug, Clone)]
+pub struct AircraftController {
+    settings: AircraftSettings,
+    nominal: Airframe,
+    core: Core,
+    prefilter: Prefilter<3>,
+    trim: TrimPoint,
+    u_applied: Vector3<f64>,
+    airspeed_integral: f64,
+    /// The nominal model's engine power (it sees only its own throttle commands), %.
+    power_pct: f64,
+    initialized: bool,
+    status: AircraftStatus,
+}
+
+fn rbf_for(s: &AircraftSettings) -> Result<Rbf<3, NODES>, ConfigError> {
+    let c = s.rbf_centre;
+    let base = match s.nn_input {
+        NnInput::TrackingError => Rbf::paper_diagonal(-c, c)?,
+        NnInput::State => Rbf::grid(SVector::repeat(-c), SVector::repeat(c), [2, 2, 2], 1.0)?,
+    };
+    Rbf::new(*base.centres(), SVector::repeat(s.rbf_width))
+}
+
+fn core_config(s: &AircraftSettings) -> Result<CfbsConfig<2, 3, 3, NODES>, ConfigError> {
+    let rbf = rbf_for(s)?;
+    let filter = CommandFilterConfig {
+        omega: s.filter_omega,
+        zeta: s.filter_zeta,
+        mag_limit: SVector::repeat(s.filter_rate_cmd_limit),
+        rate_limit: SVector::repeat(s.filter_accel_limit),
+    };
+    let block = |k: f64, xi: &[f64; NODES], sigma: f64| BlockConfig {
+        k: SVector::repeat(k),
+        rbf,
+        adaptation: AdaptationConfig { gain: SVector::from_column_slice(xi), sigma, w_max: s.w_max },
+        filter,
+    };
+    Ok(CfbsConfig {
+        blocks: [block(s.k1, &s.xi1, s.sigma1), block(s.k2, &s.xi2, s.sigma2)],
+        update_law: s.update_law,
+        wrap_mask: [false, false, true],
+        saturation_compensation: s.saturation_compensation,
+    })
+}
+
+impl AircraftController {
+    /// A controller over `airframe` (the nominal model is it scaled by `aero_scale`),
+    /// falling back to `trim`.
+    pub fn new(settings: AircraftSettings, airframe: &Airframe, trim: TrimPoint) -> Result<Self, ConfigError> {
+        if !(settings.aero_scale.is_finite() && settings.aero_scale > 0.0) {
+            return Err(ConfigError::NonPositive { what: "aero_scale", value: settings.aero_scale });
+        }
+        let mut core = Cfbs::new(core_config(&settings)?)?;
+        core.set_channel_gain(0, Vector3::from(settings.nn1_channel_gain))?;
+        core.set_channel_gain(1, Vector3::from(settings.nn2_channel_gain))?;
+        let prefilter = Prefilter::new(settings.prefilter, SVector::repeat(settings.prefilter_tau))?;
+        let power_pct = airframe.engine.gearing_pct(trim.throttle);
+        Ok(AircraftController {
+            settings,
+            nominal: airframe.clone().with_aero_scale(settings.aero_scale),
+            core,
+            prefilter,
+            trim,
+            u_applied: trim.surfaces.to_vector(),
+            airspeed_integral: 0.0,
+            power_pct,
+            initialized: false,
+            status: AircraftStatus {
+                core: CfbsStatus::default(),
+                x1: Vector3::zeros(),
+                x2: Vector3::zeros(),
+                command: Vector3::zeros(),
+                yc: Vector3::zeros(),
+                yc_dot: Vector3::zeros(),
+                model: None,
+                u_raw: Vector3::zeros(),
+                output: AircraftOutput {
+                    surfaces: trim.surfaces,
+                    throttle: trim.throttle,
+                    saturated: [false; 3],
+                    fault: false,
+                },
+                clamped: false,
+                faults: 0,
+            },
+        })
+    }
+
+    /// The settings in force.
+    pub fn settings(&self) -> &AircraftSettings {
+        &self.settings
+    }
+
+    /// The nominal model.
+    pub fn nominal(&self) -> &Airframe {
+        &self.nominal
+    }
+
+    /// The last step's snapshot.
+    pub fn status(&self) -> &AircraftStatus {
+        &self.status
+    }
+
+    /// The core (weights, gains).
+    pub fn core(&self) -> &Cfbs<2, 3, 3, NODES> {
+        &self.core
+    }
+
+    /// Freezes (or releases) both networks' adaptation.
+    pub fn set_adaptation_frozen(&mut self, frozen: bool) {
+        self.core.set_frozen(frozen);
+    }
+
+    /// Applies new settings without resetting the controller's state, except that a
+    /// change of the network layout (inputs, centres, widths) rebuilds the core: the
+    /// old weights mean nothing on a new basis.
+    pub fn set_settings(&mut self, s: AircraftSettings) -> Result<(), ConfigError> {
+        // Validate everything first: nothing is half-applied.
+        let cfg = core_config(&s)?;
+        Prefilter::<3>::new(s.prefilter, SVector::repeat(s.prefilter_tau))?;
+        if !(s.aero_scale.is_finite() && s.aero_scale > 0.0) {
+            return Err(ConfigError::NonPositive { what: "aero_scale", value: s.aero_scale });
+        }
+        let layout_changed = s.nn_input != self.settings.nn_input
+            || s.rbf_width != self.settings.rbf_width
+            || s.rbf_centre != self.settings.rbf_centre;
+        if layout_changed {
+            let mut core = Cfbs::new(cfg)?;
+            core.set_channel_gain(0, Vector3::from(s.nn1_channel_gain))?;
+            core.set_channel_gain(1, Vector3::from(s.nn2_channel_gain))?;
+            self.core = core;
+            self.initialized = false;
+        } else {
+            self.core.set_channel_gain(0, Vector3::from(s.nn1_channel_gain))?;
+            self.core.set_channel_gain(1, Vector3::from(s.nn2_channel_gain))?;
+            self.core.set_k(0, SVector::repeat(s.k1))?;
+            self.core.set_k(1, SVector::repeat(s.k2))?;
+            self.core.set_xi_gain(0, SVector::from_column_slice(&s.xi1))?;
+            self.core.set_xi_gain(1, SVector::from_column_slice(&s.xi2))?;
+            self.core.set_sigma(0, s.sigma1)?;
+            self.core.set_sigma(1, s.sigma2)?;
+            self.core.set_w_max(0, s.w_max)?;
+            self.core.set_w_max(1, s.w_max)?;
+            self.core.set_filter(1, s.filter_omega, s.filter_zeta)?;
+            self.core.set_filter_limits(
+                1,
+                SVector::repeat(s.filter_rate_cmd_limit),
+                SVector::repeat(s.filter_accel_limit),
+            )?;
+            self.core.set_update_law(s.update_law);
+            self.core.set_saturation_compensation(s.saturation_compensation);
+        }
+        self.prefilter.set_tau(SVector::repeat(s.prefilter_tau))?;
+        self.prefilter.set_kind(s.prefilter);
+        if s.aero_scale != self.settings.aero_scale {
+            self.nominal.aero_scale = s.aero_scale;
+        }
+        self.settings = s;
+        Ok(())
+    }
+
+    fn clamp_setpoint(&self, sp: &Setpoint) -> (Vector3<f64>, f64, bool) {
+        let s = &self.settings;
+        let a = sp.alpha_rad.clamp(s.alpha_min, s.alpha_max);
+        let b = sp.beta_rad.clamp(-s.beta_max, s.beta_max);
+        let m = super::wrap_pi(sp.mu_rad).clamp(-s.mu_max, s.mu_max);
+        let v = sp.airspeed_mps.clamp(s.airspeed_min, s.airspeed_max);
+        let clamped = a != sp.alpha_rad || b != sp.beta_rad || m != sp.mu_rad || v != sp.airspeed_mps;
+        (Vector3::new(a, b, m), v, clamped)
+    }
+
+    fn nn_inputs(&self, m: &Measurement, x1: &Vector3<f64>, x2: &Vector3<f64>) -> [SVector<f64, 3>; 2] {
+        match self.settings.nn_input {
+            NnInput::TrackingError => {
+                let st = self.core.status();
+                if self.initialized {
+                    // x̃ of this step: x1 − yc and x2 − x2c (the filter's current output)
+                    let mut e1 = x1 - self.prefilter.yc();
+                    e1[2] = super::wrap_pi(e1[2]);
+                    [e1, x2 - st.xc[1]]
+                } else {
+                    [SVector::zeros(), SVector::zeros()]
+                }
+            }
+            NnInput::State => {
+                let s = &self.settings;
+                let mid_a = 0.5 * (s.alpha_min + s.alpha_max);
+                let half_a = 0.5 * (s.alpha_max - s.alpha_min);
+                let mid_v = 0.5 * (s.airspeed_min + s.airspeed_max);
+                let half_v = 0.5 * (s.airspeed_max - s.airspeed_min);
+                let z = SVector::<f64, 3>::new(
+                    (m.alpha_rad - mid_a) / half_a,
+                    m.beta_rad / s.beta_max,
+                    (m.vt_mps - mid_v) / half_v,
+                );
+                [z, z]
+            }
+        }
+    }
+
+    /// The nominal model at a measurement with the surfaces last applied.
+    pub fn nominal_model(&self, m: &Measurement) -> StrictFeedback {
+        let air = AirState {
+            vt_mps: m.vt_mps,
+            alpha_rad: m.alpha_rad,
+            beta_rad: m.beta_rad,
+            phi_rad: m.phi_rad,
+            theta_rad: m.theta_rad,
+            p_radps: m.omega_b_radps[0],
+            q_radps: m.omega_b_radps[1],
+            r_radps: m.omega_b_radps[2],
+            alt_m: m.alt_m,
+            power_pct: self.power_pct,
+        };
+        self.nominal.strict_feedback(&air, &Surfaces::from_vector(&self.u_applied), self.settings.xcg)
+    }
+
+    fn trim_output(&self) -> AircraftOutput {
+        AircraftOutput {
+            surfaces: self.trim.surfaces,
+            throttle: self.trim.throttle,
+            saturated: [false; 3],
+            fault: true,
+        }
+    }
+
+    /// Resets filters, compensators, adaptation and the airspeed integrator.
+    pub fn reset(&mut self) {
+        self.core.reset();
+        self.airspeed_integral = 0.0;
+        self.initialized = false;
+    }
+
+    /// One control step: `dt` is the time since the previous step (ignored on the first).
+    pub fn update(&mut self, m: &Measurement, sp: &Setpoint, dt: f64) -> AircraftOutput {
+        let (cmd, v_cmd, clamped) = self.clamp_setpoint(sp);
+        let mu = sim_bridge::airframe::wind::mu(m.alpha_rad, m.beta_rad, m.phi_rad, m.theta_rad);
+        let x1 = Vector3::new(m.alpha_rad, m.beta_rad, mu);
+        let x2 = m.omega_b_radps;
+        let dt_ok = dt.is_finite() && dt > 0.0;
+
+        if !self.initialized {
+            self.prefilter.reset(&x1);
+        }
+        // μ command unwrapped next to the filtered command, so it turns the short way.
+        let mut r = cmd;
+        let yc_prev = *self.prefilter.yc();
+        r[2] = yc_prev[2] + super::wrap_pi(cmd[2] - yc_prev[2]);
+        let (yc, yc_dot) = if self.initialized && dt_ok {
+            self.prefilter.step(&r, dt)
+        } else {
+            (*self.prefilter.yc(), Vector3::zeros())
+        };
+
+        let model = self.nominal_model(m);
+        let bm = BlockModel {
+            f: [model.f1, model.f2],
+            g: [model.g1, model.g2],
+            g_inv: [model.g1_inv, inverse_or_nan(&model.g2)],
+        };
+        let input =
+            CfbsInput { x: [x1, x2], yc, yc_dot, nn_input: self.nn_inputs(m, &x1, &x2), u_applied: self.u_applied };
+        let step_dt = if self.initialized { dt } else { 0.0 };
+        let result = self.core.step(step_dt, &bm, &input);
+
+        let out = match result {
+            Ok(u) => {
+                let lim = &self.settings.surface_limit;
+                let mut sat = [false; 3];
+                let mut us = u;
+                for i in 0..3 {
+                    us[i] = u[i].clamp(-lim[i], lim[i]);
+                    sat[i] = us[i] != u[i];
+                }
+                self.u_applied = us;
+                self.status.u_raw = u;
+                // airspeed hold
+                let e = v_cmd - m.vt_mps;
+                let throttle_p = self.trim.throttle + self.settings.airspeed_kp * e;
+                if dt_ok && self.initialized {
+                    let next = self.airspeed_integral + self.settings.airspeed_ki * e * dt;
+                    // conditional integration: do not wind up against the throttle stops
+                    if (0.0..=1.0).contains(&(throttle_p + next)) {
+                        self.airspeed_integral = next;
+                    }
+                }
+                let throttle = (throttle_p + self.airspeed_integral).clamp(0.0, 1.0);
+                if dt_ok && self.initialized {
+                    let e_eng = &self.nominal.engine;
+                    self.power_pct = advance_power(e_eng, self.power_pct, throttle, dt);
+                }
+                self.initialized = true;
+                AircraftOutput { surfaces: Surfaces::from_vector(&us), throttle, saturated: sat, fault: false }
+            }
+            Err(StepError::InvalidDt { dt }) => {
+                tracing::warn!(dt, "invalid controller dt; holding the last output");
+                self.status.output
+            }
+            Err(e) => {
+                tracing::error!(error = ?e, "non-finite controller output: adaptation reset, commanding trim");
+                self.reset();
+                self.u_applied = self.trim.surfaces.to_vector();
+                self.trim_output()
+            }
+        };
+        self.status.core = *self.core.status();
+        self.status.x1 = x1;
+        self.status.x2 = x2;
+        self.status.command = cmd;
+        self.status.yc = yc;
+        self.status.yc_dot = yc_dot;
+        self.status.model = Some(model);
+        self.status.output = out;
+        self.status.clamped = clamped;
+        self.status.faults = self.core.fault_count();
+        out
+    }
+}
+
+fn inverse_or_nan(g: &nalgebra::Matrix3<f64>) -> nalgebra::Matrix3<f64> {
+    g.try_inverse().unwrap_or_else(|| nalgebra::Matrix3::repeat(f64::NAN))
+}
+
+fn advance_power(engine: &Engine, power: f64, throttle: f64, dt: f64) -> f64 {
+    (power + engine.power_rate(power, engine.gearing_pct(throttle)) * dt).clamp(0.0, 100.0)
+}

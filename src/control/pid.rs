@@ -1,0 +1,426 @@
+//! A PX4-style fixed-wing PID cascade: the baseline the paper's controller is compared
+//! against. It knows no aircraft model, only the wind-axis kinematics.
+//!
+//! Per step, with x1 = [α, β, μ] measured (μ from α, β, φ, θ) and ω = [p, q, r]:
+//! 1. the setpoint is clamped to the same envelope as the CFBS and prefiltered by the same
+//!    [`Prefilter`] (time constant τ), giving y_c and ẏ_c, so both controllers track the same
+//!    reference;
+//! 2. outer loop, P on the angle errors x̃1 = x1 − y_c (μ error wrapped to (−π, π]): the
+//!    wind-axis rate demand v = ẏ_c − K_angle ⊙ x̃1 is mapped to body rates through the
+//!    kinematics only, ω_sp = g1⁻¹(α, β)·v (the closed form
+//!    [`sim_bridge::airframe::strict_feedback::g1_inv`]), then limited per axis;
+//! 3. inner loop, PI + feed-forward on the body rates, per axis:
+//!    δ = δ_trim + s·(FF·ω_sp + P·(ω_sp − ω) + I∫(ω_sp − ω) dt), with the surface sign
+//!    s = [`SURFACE_SIGN`] (on this F-16 a positive deflection of each surface gives a
+//!    negative moment), then the surface limits;
+//! 4. the same airspeed-hold PI on throttle as [`super::aircraft`].
+//!
+//! Anti-windup: each rate integrator (held in surface units, rad) is clamped to
+//! [`PidSettings::integrator_limit`], and it does not integrate on a step where its surface
+//! would be beyond its limit and the increment pushes it further out (conditional
+//! integration).
+//!
+//! A non-finite result (from the measurement, the setpoint or the arithmetic) resets the
+//! controller and commands trim, loudly (a `tracing` error and [`AircraftOutput::fault`]).
+//! An invalid `dt` (≤ 0 or not finite) advances nothing (no prefilter or integrator step)
+//! but still produces the output of the current state.
+//!
+//! A plain struct: no allocation, no I/O, no clock. SI units and radians throughout.
+
+use nalgebra::Vector3;
+use sim_bridge::airframe::strict_feedback::g1_inv;
+use sim_bridge::airframe::wind::mu as wind_mu;
+use sim_bridge::airframe::Surfaces;
+
+use super::aircraft::{AircraftOutput, AircraftSettings, Measurement, Setpoint, TrimPoint};
+use super::{wrap_pi, ConfigError, Prefilter, PrefilterKind};
+
+/// The moment sign of a positive deflection of [δa, δe, δr] on this F-16: positive aileron
+/// gives a negative rolling moment, positive (trailing-edge down) elevator a nose-down
+/// pitching moment, positive rudder a nose-left yawing moment. The rate loop multiplies
+/// its demand by this, so its gains are positive.
+pub const SURFACE_SIGN: [f64; 3] = [-1.0, -1.0, -1.0];
+
+/// Every tunable of the PID cascade (SI units, radians). Per-axis arrays are
+/// [α, β, μ] for the angle loop and [p, q, r] (→ [δa, δe, δr]) for the rate loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PidSettings {
+    /// Outer-loop P gains on the [α, β, μ] errors, 1/s (≥ 0).
+    pub angle_p: [f64; 3],
+    /// Inner-loop P gains on the [p, q, r] errors, rad of surface per rad/s (≥ 0).
+    pub rate_p: [f64; 3],
+    /// Inner-loop I gains on the [p, q, r] errors, rad of surface per rad of integrated
+    /// rate error (1/s · rad per rad/s) (≥ 0).
+    pub rate_i: [f64; 3],
+    /// Inner-loop feed-forward of the rate setpoints, rad of surface per rad/s (≥ 0).
+    pub rate_ff: [f64; 3],
+    /// Limits on the [p, q, r] setpoints (symmetric), rad/s (> 0).
+    pub rate_sp_limit: [f64; 3],
+    /// Limits on the rate integrators (symmetric), rad of surface (≥ 0).
+    pub integrator_limit: [f64; 3],
+    /// Surface limits [δa, δe, δr] (symmetric), rad (> 0).
+    pub surface_limit: [f64; 3],
+    /// Reference prefilter order (as the CFBS's).
+    pub prefilter: PrefilterKind,
+    /// Reference prefilter time constant τ, s (as the CFBS's).
+    pub prefilter_tau: f64,
+    /// Envelope: α range, rad.
+    pub alpha_min: f64,
+    /// Envelope: α range, rad.
+    pub alpha_max: f64,
+    /// Envelope: |β| limit, rad.
+    pub beta_max: f64,
+    /// Envelope: |μ| limit, rad.
+    pub mu_max: f64,
+    /// Envelope: airspeed range, m/s.
+    pub airspeed_min: f64,
+    /// Envelope: airspeed range, m/s.
+    pub airspeed_max: f64,
+    /// Airspeed hold: proportional gain, throttle per m/s.
+    pub airspeed_kp: f64,
+    /// Airspeed hold: integral gain, throttle per m.
+    pub airspeed_ki: f64,
+}
+
+impl PidSettings {
+    /// The untuned seed of the search in `examples/tune_pid.rs` (rate P from the surface
+    /// effectiveness at the 238.9 m/s, 3048 m trim: about 75, 18 and 6.4 rad/s² per rad).
+    pub fn seed() -> Self {
+        PidSettings {
+            angle_p: [5.0, 3.0, 3.0],
+            rate_p: [0.1, 0.5, 1.0],
+            rate_i: [0.2, 1.0, 1.0],
+            rate_ff: [0.05, 0.2, 0.1],
+            ..PidSettings::default()
+        }
+    }
+}
+
+impl Default for PidSettings {
+    /// The gains found by `cargo run --release --example tune_pid` (see `docs/pid-tuning.md`);
+    /// limits as documented on the fields; prefilter, envelope and airspeed hold taken from
+    /// [`AircraftSettings::default`] so that both controllers track the same y_c.
+    fn default() -> Self {
+        let a = AircraftSettings::default();
+        PidSettings {
+            angle_p: [15.75, 13.0, 1.925],
+            rate_p: [0.22, 0.2992, 4.4],
+            rate_i: [0.385, 0.0, 0.0],
+            rate_ff: [0.045, 0.19, 0.22],
+            rate_sp_limit: [1.5, 0.5, 0.5],
+            integrator_limit: [15f64.to_radians(); 3],
+            surface_limit: a.surface_limit,
+            prefilter: a.prefilter,
+            prefilter_tau: a.prefilter_tau,
+            alpha_min: a.alpha_min,
+            alpha_max: a.alpha_max,
+            beta_max: a.beta_max,
+            mu_max: a.mu_max,
+            airspeed_min: a.airspeed_min,
+            airspeed_max: a.airspeed_max,
+            airspeed_kp: a.airspeed_kp,
+            airspeed_ki: a.airspeed_ki,
+        }
+    }
+}
+
+fn check_nonneg(v: f64, what: &'static str) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::NonPositive { what, value: v })
+    }
+}
+
+fn check_pos(v: f64, what: &'static str) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::NonPositive { what, value: v })
+    }
+}
+
+fn check_finite(v: f64, what: &'static str) -> Result<(), ConfigError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(ConfigError::NonFinite { what })
+    }
+}
+
+impl PidSettings {
+    /// Checks every setting.
+    ///
+    /// # Errors
+    /// [`ConfigError::NonPositive`] for a negative or non-finite gain or integrator limit,
+    /// or a rate-setpoint limit, surface limit, τ, envelope half-width or airspeed bound
+    /// that is not finite and > 0; [`ConfigError::NonFinite`] for a non-finite α bound.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        for i in 0..3 {
+            check_nonneg(self.angle_p[i], "pid angle_p")?;
+            check_nonneg(self.rate_p[i], "pid rate_p")?;
+            check_nonneg(self.rate_i[i], "pid rate_i")?;
+            check_nonneg(self.rate_ff[i], "pid rate_ff")?;
+            check_nonneg(self.integrator_limit[i], "pid integrator_limit")?;
+            check_pos(self.rate_sp_limit[i], "pid rate_sp_limit")?;
+            check_pos(self.surface_limit[i], "pid surface_limit")?;
+        }
+        check_pos(self.prefilter_tau, "pid prefilter_tau")?;
+        check_finite(self.alpha_min, "pid alpha_min")?;
+        check_finite(self.alpha_max, "pid alpha_max")?;
+        check_pos(self.alpha_max - self.alpha_min, "pid alpha_max - alpha_min")?;
+        check_pos(self.beta_max, "pid beta_max")?;
+        check_pos(self.mu_max, "pid mu_max")?;
+        check_pos(self.airspeed_min, "pid airspeed_min")?;
+        check_pos(self.airspeed_max - self.airspeed_min, "pid airspeed_max - airspeed_min")?;
+        check_nonneg(self.airspeed_kp, "pid airspeed_kp")?;
+        check_nonneg(self.airspeed_ki, "pid airspeed_ki")?;
+        Ok(())
+    }
+}
+
+/// Snapshot of the last step, for logging and telemetry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PidStatus {
+    /// Measured x1 = [α, β, μ], rad.
+    pub x1: Vector3<f64>,
+    /// Measured x2 = [p, q, r], rad/s.
+    pub x2: Vector3<f64>,
+    /// The setpoint after the envelope clamp, rad.
+    pub command: Vector3<f64>,
+    /// Prefiltered command y_c, rad.
+    pub yc: Vector3<f64>,
+    /// ẏ_c, rad/s.
+    pub yc_dot: Vector3<f64>,
+    /// Angle errors x̃1 = x1 − y_c (μ wrapped), rad (the CFBS's x̃1).
+    pub angle_error: Vector3<f64>,
+    /// Body-rate setpoints [p, q, r] after the limits, rad/s.
+    pub rate_sp: Vector3<f64>,
+    /// Which rate setpoints hit their limit.
+    pub rate_sp_limited: [bool; 3],
+    /// Rate errors ω_sp − ω, rad/s.
+    pub rate_error: Vector3<f64>,
+    /// Rate integrators I∫(ω_sp − ω) dt, rad of surface (before the surface sign).
+    pub integrator: Vector3<f64>,
+    /// Surfaces before the limits, rad.
+    pub u_raw: Vector3<f64>,
+    /// The last output (surfaces after the limits, throttle, saturation, fault).
+    pub output: AircraftOutput,
+    /// The setpoint was clamped to the envelope this step.
+    pub clamped: bool,
+    /// Faults since construction.
+    pub faults: u64,
+}
+
+/// The PID cascade.
+#[derive(Debug, Clone)]
+pub struct PidController {
+    settings: PidSettings,
+    trim: TrimPoint,
+    prefilter: Prefilter<3>,
+    integrator: Vector3<f64>,
+    airspeed_integral: f64,
+    initialized: bool,
+    faults: u64,
+    status: PidStatus,
+}
+
+impl PidController {
+    /// A controller falling back to `trim`.
+    ///
+    /// # Errors
+    /// [`PidSettings::validate`]'s.
+    pub fn new(settings: PidSettings, trim: TrimPoint) -> Result<Self, ConfigError> {
+        settings.validate()?;
+        let prefilter = Prefilter::new(settings.prefilter, Vector3::repeat(settings.prefilter_tau))?;
+        let u0 = trim.surfaces.to_vector();
+        Ok(PidController {
+            settings,
+            trim,
+            prefilter,
+            integrator: Vector3::zeros(),
+            airspeed_integral: 0.0,
+            initialized: false,
+            faults: 0,
+            status: PidStatus {
+                x1: Vector3::zeros(),
+                x2: Vector3::zeros(),
+                command: Vector3::zeros(),
+                yc: Vector3::zeros(),
+                yc_dot: Vector3::zeros(),
+                angle_error: Vector3::zeros(),
+                rate_sp: Vector3::zeros(),
+                rate_sp_limited: [false; 3],
+                rate_error: Vector3::zeros(),
+                integrator: Vector3::zeros(),
+                u_raw: u0,
+                output: AircraftOutput {
+                    surfaces: trim.surfaces,
+                    throttle: trim.throttle,
+                    saturated: [false; 3],
+                    fault: false,
+                },
+                clamped: false,
+                faults: 0,
+            },
+        })
+    }
+
+    /// The settings in force.
+    pub fn settings(&self) -> &PidSettings {
+        &self.settings
+    }
+
+    /// Applies new settings, keeping the state (integrators are re-clamped to the new
+    /// limits). Nothing is applied on error.
+    ///
+    /// # Errors
+    /// [`PidSettings::validate`]'s.
+    pub fn set_settings(&mut self, s: PidSettings) -> Result<(), ConfigError> {
+        s.validate()?;
+        self.prefilter.set_tau(Vector3::repeat(s.prefilter_tau))?;
+        self.prefilter.set_kind(s.prefilter);
+        for i in 0..3 {
+            self.integrator[i] = self.integrator[i].clamp(-s.integrator_limit[i], s.integrator_limit[i]);
+        }
+        self.settings = s;
+        Ok(())
+    }
+
+    /// The trim the controller falls back to.
+    pub fn trim(&self) -> &TrimPoint {
+        &self.trim
+    }
+
+    /// The last step's snapshot.
+    pub fn status(&self) -> PidStatus {
+        self.status
+    }
+
+    /// Resets the prefilter (to the next measurement), the rate integrators and the
+    /// airspeed integrator.
+    pub fn reset(&mut self) {
+        self.integrator = Vector3::zeros();
+        self.airspeed_integral = 0.0;
+        self.initialized = false;
+    }
+
+    fn clamp_setpoint(&self, sp: &Setpoint) -> (Vector3<f64>, f64, bool) {
+        let s = &self.settings;
+        let a = sp.alpha_rad.clamp(s.alpha_min, s.alpha_max);
+        let b = sp.beta_rad.clamp(-s.beta_max, s.beta_max);
+        let m = wrap_pi(sp.mu_rad).clamp(-s.mu_max, s.mu_max);
+        let v = sp.airspeed_mps.clamp(s.airspeed_min, s.airspeed_max);
+        let clamped = a != sp.alpha_rad || b != sp.beta_rad || m != sp.mu_rad || v != sp.airspeed_mps;
+        (Vector3::new(a, b, m), v, clamped)
+    }
+
+    fn trim_output(&self) -> AircraftOutput {
+        AircraftOutput {
+            surfaces: self.trim.surfaces,
+            throttle: self.trim.throttle,
+            saturated: [false; 3],
+            fault: true,
+        }
+    }
+
+    /// One control step: `dt` is the time since the previous step, s (ignored on the first).
+    pub fn update(&mut self, m: &Measurement, sp: &Setpoint, dt: f64) -> AircraftOutput {
+        let s = self.settings;
+        let (cmd, v_cmd, clamped) = self.clamp_setpoint(sp);
+        let mu = wind_mu(m.alpha_rad, m.beta_rad, m.phi_rad, m.theta_rad);
+        let x1 = Vector3::new(m.alpha_rad, m.beta_rad, mu);
+        let x2 = m.omega_b_radps;
+        let advance = self.initialized && dt.is_finite() && dt > 0.0;
+
+        // 1. reference: μ command unwrapped next to the filtered one, so it turns the short way.
+        if !self.initialized {
+            self.prefilter.reset(&x1);
+        }
+        let mut r = cmd;
+        let yc_prev = *self.prefilter.yc();
+        r[2] = yc_prev[2] + wrap_pi(cmd[2] - yc_prev[2]);
+        let (yc, yc_dot) = if advance { self.prefilter.step(&r, dt) } else { (yc_prev, Vector3::zeros()) };
+
+        // 2. outer P loop → wind-axis rate demand → body-rate setpoints (kinematics only).
+        let mut e1 = x1 - yc;
+        e1[2] = wrap_pi(e1[2]);
+        let v = yc_dot - Vector3::from(s.angle_p).component_mul(&e1);
+        let w_raw = g1_inv(m.alpha_rad, m.beta_rad) * v;
+        let mut w_sp = w_raw;
+        let mut w_lim = [false; 3];
+        for i in 0..3 {
+            w_sp[i] = w_raw[i].clamp(-s.rate_sp_limit[i], s.rate_sp_limit[i]);
+            w_lim[i] = w_sp[i] != w_raw[i];
+        }
+
+        // 3. inner PI + FF per axis, with conditional integration.
+        let e2 = w_sp - x2;
+        let trim_u = self.trim.surfaces.to_vector();
+        let mut integ = self.integrator;
+        let mut u_raw = Vector3::zeros();
+        let mut u = Vector3::zeros();
+        let mut sat = [false; 3];
+        for i in 0..3 {
+            let lim = s.surface_limit[i];
+            let pd = s.rate_ff[i] * w_sp[i] + s.rate_p[i] * e2[i];
+            if advance {
+                let ilim = s.integrator_limit[i];
+                let next = (integ[i] + s.rate_i[i] * e2[i] * dt).clamp(-ilim, ilim);
+                let u_next = trim_u[i] + SURFACE_SIGN[i] * (pd + next);
+                let outward = SURFACE_SIGN[i] * (next - integ[i]) * u_next > 0.0;
+                if u_next.abs() <= lim || !outward {
+                    integ[i] = next;
+                }
+            }
+            u_raw[i] = trim_u[i] + SURFACE_SIGN[i] * (pd + integ[i]);
+            u[i] = u_raw[i].clamp(-lim, lim);
+            sat[i] = u[i] != u_raw[i];
+        }
+
+        // 4. airspeed hold (as the CFBS's).
+        let e_v = v_cmd - m.vt_mps;
+        let throttle_p = self.trim.throttle + s.airspeed_kp * e_v;
+        let mut v_int = self.airspeed_integral;
+        if advance {
+            let next = v_int + s.airspeed_ki * e_v * dt;
+            // conditional integration: do not wind up against the throttle stops
+            if (0.0..=1.0).contains(&(throttle_p + next)) {
+                v_int = next;
+            }
+        }
+        let throttle = (throttle_p + v_int).clamp(0.0, 1.0);
+
+        let finite = u.iter().chain(integ.iter()).chain(yc.iter()).all(|x| x.is_finite())
+            && throttle.is_finite()
+            && v_int.is_finite();
+        let out = if finite {
+            self.integrator = integ;
+            self.airspeed_integral = v_int;
+            self.initialized = true;
+            AircraftOutput { surfaces: Surfaces::from_vector(&u), throttle, saturated: sat, fault: false }
+        } else {
+            tracing::error!(?x1, ?x2, ?cmd, dt, "non-finite PID output: controller reset, commanding trim");
+            self.reset();
+            self.faults += 1;
+            self.trim_output()
+        };
+        self.status = PidStatus {
+            x1,
+            x2,
+            command: cmd,
+            yc,
+            yc_dot,
+            angle_error: e1,
+            rate_sp: w_sp,
+            rate_sp_limited: w_lim,
+            rate_error: e2,
+            integrator: self.integrator,
+            u_raw,
+            output: out,
+            clamped,
+            faults: self.faults,
+        };
+        out
+    }
+}

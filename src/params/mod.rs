@@ -1,0 +1,551 @@
+//! The one parameter table: every tunable of the aircraft controller with its
+//! name (the MAVLink param_id, ≤ 16 characters, also the TOML key), default, range,
+//! unit and a one-line doc, bound to [`AircraftSettings`] in one place.
+//!
+//! Values are in the table's units (degrees for angles, as ground stations show
+//! them); the binding converts to the SI of the settings. Every value travels as a
+//! REAL32 on MAVLink; flags and choices are whole numbers.
+//!
+//! Parameter files (`params/*.toml`) are flat: `NAME = value`, any subset of the
+//! table (the rest keep their defaults). Unknown names, wrong types, non-finite or
+//! out-of-range values are refused with file, line and reason; nothing is half-applied.
+
+use std::path::Path;
+
+use toml::Spanned;
+
+use crate::control::aircraft::{AircraftSettings, NnInput};
+use crate::control::{PrefilterKind, UpdateLaw};
+
+/// How a parameter takes effect.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Apply {
+    /// At the next control step, without resetting the controller.
+    Live,
+    /// Only when the daemon (re)starts.
+    Restart,
+}
+
+/// One parameter.
+#[derive(Debug, Clone, Copy)]
+pub struct ParamDef {
+    /// MAVLink param_id and TOML key (≤ 16 characters, upper case).
+    pub name: &'static str,
+    /// Lowest accepted value (table units).
+    pub min: f64,
+    /// Highest accepted value (table units).
+    pub max: f64,
+    /// Unit of the value.
+    pub unit: &'static str,
+    /// One-line description.
+    pub doc: &'static str,
+    /// Whole numbers only (flags and choices).
+    pub integer: bool,
+    /// When a change takes effect.
+    pub apply: Apply,
+    get: fn(&AircraftSettings) -> f64,
+    set: fn(&mut AircraftSettings, f64),
+}
+
+impl ParamDef {
+    /// The value in `s`, table units.
+    pub fn get(&self, s: &AircraftSettings) -> f64 {
+        (self.get)(s)
+    }
+
+    /// The default (from [`AircraftSettings::default`]), table units.
+    pub fn default_value(&self) -> f64 {
+        (self.get)(&AircraftSettings::default())
+    }
+
+    /// Checks `v` against the range and type; the reason on refusal.
+    pub fn check(&self, v: f64) -> Result<(), String> {
+        if !v.is_finite() {
+            return Err(format!("{} must be a finite number, got {v}", self.name));
+        }
+        if v < self.min || v > self.max {
+            return Err(format!("{} = {v} is outside its range {}..{} {}", self.name, self.min, self.max, self.unit));
+        }
+        if self.integer && v.fract() != 0.0 {
+            return Err(format!("{} takes a whole number, got {v}", self.name));
+        }
+        Ok(())
+    }
+
+    /// Sets `v` (table units) in `s` after [`ParamDef::check`].
+    pub fn set(&self, s: &mut AircraftSettings, v: f64) -> Result<(), String> {
+        self.check(v)?;
+        (self.set)(s, v);
+        Ok(())
+    }
+}
+
+const D: f64 = std::f64::consts::PI / 180.0;
+
+macro_rules! p {
+    ($name:literal, $min:expr, $max:expr, $unit:literal, $doc:literal, |$s:ident| $get:expr, |$t:ident, $v:ident| $set:expr) => {
+        ParamDef {
+            name: $name,
+            min: $min,
+            max: $max,
+            unit: $unit,
+            doc: $doc,
+            integer: false,
+            apply: Apply::Live,
+            get: |$s| $get,
+            set: |$t, $v| $set,
+        }
+    };
+}
+
+macro_rules! xi {
+    ($name:literal, $field:ident, $i:literal, $doc:literal) => {
+        p!($name, 1e-6, 1000.0, "", $doc, |s| s.$field[$i], |s, v| s.$field[$i] = v)
+    };
+}
+
+fn restart(mut d: ParamDef) -> ParamDef {
+    d.apply = Apply::Restart;
+    d
+}
+
+fn choice(mut d: ParamDef, apply: Apply) -> ParamDef {
+    d.integer = true;
+    d.apply = apply;
+    d
+}
+
+/// The table, in its fixed index order (the MAVLink param_index).
+pub fn table() -> &'static [ParamDef] {
+    static TABLE: std::sync::OnceLock<Vec<ParamDef>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(build)
+}
+
+fn build() -> Vec<ParamDef> {
+    vec![
+        p!("CFBS_K1", 0.1, 100.0, "1/s", "Outer-loop (alpha, beta, mu) backstepping gain k1", |s| s.k1, |s, v| s.k1 =
+            v),
+        p!("CFBS_K2", 0.1, 200.0, "1/s", "Inner-loop (p, q, r) backstepping gain k2", |s| s.k2, |s, v| s.k2 = v),
+        xi!("CFBS_XI1_0", xi1, 0, "NN1 adaptation gain Xi1, node 0"),
+        xi!("CFBS_XI1_1", xi1, 1, "NN1 adaptation gain Xi1, node 1"),
+        xi!("CFBS_XI1_2", xi1, 2, "NN1 adaptation gain Xi1, node 2"),
+        xi!("CFBS_XI1_3", xi1, 3, "NN1 adaptation gain Xi1, node 3"),
+        xi!("CFBS_XI1_4", xi1, 4, "NN1 adaptation gain Xi1, node 4"),
+        xi!("CFBS_XI1_5", xi1, 5, "NN1 adaptation gain Xi1, node 5"),
+        xi!("CFBS_XI1_6", xi1, 6, "NN1 adaptation gain Xi1, node 6"),
+        xi!("CFBS_XI1_7", xi1, 7, "NN1 adaptation gain Xi1, node 7"),
+        xi!("CFBS_XI2_0", xi2, 0, "NN2 adaptation gain Xi2, node 0"),
+        xi!("CFBS_XI2_1", xi2, 1, "NN2 adaptation gain Xi2, node 1"),
+        xi!("CFBS_XI2_2", xi2, 2, "NN2 adaptation gain Xi2, node 2"),
+        xi!("CFBS_XI2_3", xi2, 3, "NN2 adaptation gain Xi2, node 3"),
+        xi!("CFBS_XI2_4", xi2, 4, "NN2 adaptation gain Xi2, node 4"),
+        xi!("CFBS_XI2_5", xi2, 5, "NN2 adaptation gain Xi2, node 5"),
+        xi!("CFBS_XI2_6", xi2, 6, "NN2 adaptation gain Xi2, node 6"),
+        xi!("CFBS_XI2_7", xi2, 7, "NN2 adaptation gain Xi2, node 7"),
+        p!(
+            "CFBS_GAM1_A",
+            0.0,
+            10.0,
+            "",
+            "NN1 learning gain on the alpha channel (1 = paper)",
+            |s| s.nn1_channel_gain[0],
+            |s, v| s.nn1_channel_gain[0] = v
+        ),
+        p!(
+            "CFBS_GAM1_B",
+            0.0,
+            10.0,
+            "",
+            "NN1 learning gain on the beta channel (1 = paper)",
+            |s| s.nn1_channel_gain[1],
+            |s, v| s.nn1_channel_gain[1] = v
+        ),
+        p!(
+            "CFBS_GAM1_M",
+            0.0,
+            10.0,
+            "",
+            "NN1 learning gain on the mu channel (1 = paper)",
+            |s| s.nn1_channel_gain[2],
+            |s, v| s.nn1_channel_gain[2] = v
+        ),
+        p!(
+            "CFBS_GAM2_P",
+            0.0,
+            10.0,
+            "",
+            "NN2 learning gain on the p channel (1 = paper)",
+            |s| s.nn2_channel_gain[0],
+            |s, v| s.nn2_channel_gain[0] = v
+        ),
+        p!(
+            "CFBS_GAM2_Q",
+            0.0,
+            10.0,
+            "",
+            "NN2 learning gain on the q channel (1 = paper)",
+            |s| s.nn2_channel_gain[1],
+            |s, v| s.nn2_channel_gain[1] = v
+        ),
+        p!(
+            "CFBS_GAM2_R",
+            0.0,
+            10.0,
+            "",
+            "NN2 learning gain on the r channel (1 = paper)",
+            |s| s.nn2_channel_gain[2],
+            |s, v| s.nn2_channel_gain[2] = v
+        ),
+        p!("CFBS_SIGMA1", 0.0, 10.0, "", "NN1 sigma-modification leak", |s| s.sigma1, |s, v| s.sigma1 = v),
+        p!("CFBS_SIGMA2", 0.0, 10.0, "", "NN2 sigma-modification leak", |s| s.sigma2, |s, v| s.sigma2 = v),
+        p!("CFBS_WMAX", 0.01, 1000.0, "", "Frobenius-norm bound Wm on each network's weights", |s| s.w_max, |s, v| s
+            .w_max =
+            v),
+        restart(p!(
+            "CFBS_RBF_WIDTH",
+            0.01,
+            100.0,
+            "",
+            "RBF width b of every node, in network-input units",
+            |s| s.rbf_width,
+            |s, v| s.rbf_width = v
+        )),
+        restart(p!(
+            "CFBS_RBF_CENTRE",
+            0.0,
+            10.0,
+            "",
+            "RBF centre extent c: diagonal of (-c, c)^3 or grid at +-c",
+            |s| s.rbf_centre,
+            |s, v| s.rbf_centre = v
+        )),
+        choice(
+            p!(
+                "CFBS_NN_INPUT",
+                0.0,
+                1.0,
+                "",
+                "Network inputs: 0 = tracking errors (paper), 1 = normalised alpha, beta, V",
+                |s| match s.nn_input {
+                    NnInput::TrackingError => 0.0,
+                    NnInput::State => 1.0,
+                },
+                |s, v| s.nn_input = if v == 0.0 { NnInput::TrackingError } else { NnInput::State }
+            ),
+            Apply::Restart,
+        ),
+        choice(
+            p!(
+                "CFBS_UPDATE_LAW",
+                0.0,
+                1.0,
+                "",
+                "Update law error: 0 = tracking error x~ (paper eq. 8), 1 = compensated z (eq. 25)",
+                |s| match s.update_law {
+                    UpdateLaw::TrackingError => 0.0,
+                    UpdateLaw::Compensated => 1.0,
+                },
+                |s, v| s.update_law = if v == 0.0 { UpdateLaw::TrackingError } else { UpdateLaw::Compensated }
+            ),
+            Apply::Live,
+        ),
+        p!(
+            "CFBS_CF_OMEGA",
+            1.0,
+            500.0,
+            "rad/s",
+            "Command filter natural frequency omega",
+            |s| s.filter_omega,
+            |s, v| s.filter_omega = v
+        ),
+        p!("CFBS_CF_ZETA", 0.1, 2.0, "", "Command filter damping ratio zeta", |s| s.filter_zeta, |s, v| s
+            .filter_zeta =
+            v),
+        p!(
+            "CFBS_CF_RATE_LIM",
+            1.0,
+            1000.0,
+            "deg/s",
+            "Command filter magnitude limit on the p, q, r commands",
+            |s| s.filter_rate_cmd_limit / D,
+            |s, v| s.filter_rate_cmd_limit = v * D
+        ),
+        p!(
+            "CFBS_CF_ACC_LIM",
+            1.0,
+            100000.0,
+            "deg/s^2",
+            "Command filter rate limit on the p, q, r commands",
+            |s| s.filter_accel_limit / D,
+            |s, v| s.filter_accel_limit = v * D
+        ),
+        choice(
+            p!(
+                "CFBS_PF_ORDER",
+                1.0,
+                2.0,
+                "",
+                "Reference prefilter order: 1 (paper) or 2 (critically damped)",
+                |s| match s.prefilter {
+                    PrefilterKind::FirstOrder => 1.0,
+                    PrefilterKind::SecondOrder => 2.0,
+                },
+                |s, v| s.prefilter = if v == 1.0 { PrefilterKind::FirstOrder } else { PrefilterKind::SecondOrder }
+            ),
+            Apply::Live,
+        ),
+        p!("CFBS_PF_TAU", 0.01, 5.0, "s", "Reference prefilter time constant tau", |s| s.prefilter_tau, |s, v| s
+            .prefilter_tau =
+            v),
+        choice(
+            p!(
+                "CFBS_SAT_COMP",
+                0.0,
+                1.0,
+                "",
+                "Compensate actuator saturation in xi2 (1) or not (0, paper)",
+                |s| f64::from(u8::from(s.saturation_compensation)),
+                |s, v| s.saturation_compensation = v != 0.0
+            ),
+            Apply::Live,
+        ),
+        p!(
+            "CFBS_AERO_SCALE",
+            0.1,
+            10.0,
+            "",
+            "Aerodynamic scale of the nominal model (2 = the paper's 100 % error)",
+            |s| s.aero_scale,
+            |s, v| s.aero_scale = v
+        ),
+        p!(
+            "CFBS_XCG",
+            0.1,
+            0.6,
+            "",
+            "Centre of gravity the nominal model assumes, fraction of chord",
+            |s| s.xcg,
+            |s, v| s.xcg = v
+        ),
+        p!("SURF_LIM_AIL", 1.0, 30.0, "deg", "Aileron deflection limit", |s| s.surface_limit[0] / D, |s, v| s
+            .surface_limit[0] =
+            v * D),
+        p!("SURF_LIM_ELE", 1.0, 30.0, "deg", "Elevator deflection limit", |s| s.surface_limit[1] / D, |s, v| s
+            .surface_limit[1] =
+            v * D),
+        p!("SURF_LIM_RUD", 1.0, 30.0, "deg", "Rudder deflection limit", |s| s.surface_limit[2] / D, |s, v| s
+            .surface_limit[2] =
+            v * D),
+        p!(
+            "ENV_ALPHA_MIN",
+            -20.0,
+            0.0,
+            "deg",
+            "Lowest alpha setpoint accepted (lower ones are clamped)",
+            |s| s.alpha_min / D,
+            |s, v| s.alpha_min = v * D
+        ),
+        p!("ENV_ALPHA_MAX", 1.0, 40.0, "deg", "Highest alpha setpoint accepted", |s| s.alpha_max / D, |s, v| s
+            .alpha_max =
+            v * D),
+        p!("ENV_BETA_MAX", 0.5, 30.0, "deg", "Largest |beta| setpoint accepted", |s| s.beta_max / D, |s, v| s
+            .beta_max =
+            v * D),
+        p!("ENV_MU_MAX", 1.0, 180.0, "deg", "Largest |mu| setpoint accepted", |s| s.mu_max / D, |s, v| s.mu_max =
+            v * D),
+        p!("ENV_VEL_MIN", 50.0, 300.0, "m/s", "Lowest airspeed setpoint accepted", |s| s.airspeed_min, |s, v| s
+            .airspeed_min =
+            v),
+        p!("ENV_VEL_MAX", 100.0, 400.0, "m/s", "Highest airspeed setpoint accepted", |s| s.airspeed_max, |s, v| s
+            .airspeed_max =
+            v),
+        p!(
+            "SPD_KP",
+            0.0,
+            1.0,
+            "1/(m/s)",
+            "Airspeed hold: throttle per m/s of airspeed error",
+            |s| s.airspeed_kp,
+            |s, v| s.airspeed_kp = v
+        ),
+        p!(
+            "SPD_KI",
+            0.0,
+            1.0,
+            "1/m",
+            "Airspeed hold: throttle per metre of integrated airspeed error",
+            |s| s.airspeed_ki,
+            |s, v| s.airspeed_ki = v
+        ),
+    ]
+}
+
+/// The parameter named `name` (exact, upper case) and its index.
+pub fn find(name: &str) -> Option<(usize, &'static ParamDef)> {
+    table().iter().enumerate().find(|(_, d)| d.name == name)
+}
+
+/// Why a parameter file, or a `NAME=VALUE`, was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ParamError {
+    /// The file could not be read.
+    #[error("{path}: cannot read parameter file: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file entry is invalid.
+    #[error("{path}:{line}: {reason}")]
+    Invalid {
+        /// The file.
+        path: String,
+        /// 1-based line.
+        line: usize,
+        /// Why.
+        reason: String,
+    },
+    /// A `NAME=VALUE` is invalid.
+    #[error("{0}")]
+    Assignment(String),
+    /// The values are each valid but together they are not (the controller refused them).
+    #[error("{path}: the parameters are inconsistent: {reason}")]
+    Inconsistent {
+        /// The file or origin.
+        path: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+impl ParamError {
+    /// The line of an `Invalid` error.
+    pub fn line(&self) -> Option<usize> {
+        match self {
+            ParamError::Invalid { line, .. } => Some(*line),
+            _ => None,
+        }
+    }
+}
+
+fn suggestion(name: &str) -> String {
+    let upper = name.to_ascii_uppercase();
+    if find(&upper).is_some() {
+        return format!(" (names are upper case: {upper})");
+    }
+    let close = table().iter().map(|d| (strsim(&upper, d.name), d.name)).min_by_key(|(d, _)| *d);
+    match close {
+        Some((d, n)) if d <= 3 => format!(" (did you mean {n}?)"),
+        _ => String::new(),
+    }
+}
+
+/// Levenshtein distance (for "did you mean").
+fn strsim(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut cur = vec![i + 1];
+        for (j, cb) in b.iter().enumerate() {
+            let sub = prev[j] + usize::from(ca != *cb);
+            cur.push(sub.min(prev[j + 1] + 1).min(cur[j] + 1));
+        }
+        prev = cur;
+    }
+    prev[b.len()]
+}
+
+/// Applies parameter-file text on top of `base`; `origin` names it in errors.
+pub fn parse_onto(text: &str, origin: &str, base: &AircraftSettings) -> Result<AircraftSettings, ParamError> {
+    let line_of = |off: usize| text.as_bytes()[..off.min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1;
+    let entries: std::collections::BTreeMap<Spanned<String>, Spanned<toml::Value>> =
+        toml::from_str(text).map_err(|e| ParamError::Invalid {
+            path: origin.into(),
+            line: e.span().map_or(0, |s| line_of(s.start)),
+            reason: e.message().to_string(),
+        })?;
+    let mut s = *base;
+    let invalid = |off: usize, reason: String| ParamError::Invalid { path: origin.into(), line: line_of(off), reason };
+    for (k, v) in &entries {
+        let name = k.get_ref().as_str();
+        let Some((_, def)) = find(name) else {
+            return Err(invalid(k.span().start, format!("unknown parameter {name}{}", suggestion(name))));
+        };
+        let value = match v.get_ref() {
+            toml::Value::Float(f) => *f,
+            toml::Value::Integer(i) => *i as f64,
+            toml::Value::Boolean(b) => f64::from(u8::from(*b)),
+            other => return Err(invalid(v.span().start, format!("{name} takes a number, got a {}", other.type_str()))),
+        };
+        def.set(&mut s, value).map_err(|r| invalid(v.span().start, r))?;
+    }
+    check_consistent(&s).map_err(|reason| ParamError::Inconsistent { path: origin.into(), reason })?;
+    Ok(s)
+}
+
+/// Settings the controller would refuse as a whole (each value in range, together not).
+pub fn check_consistent(s: &AircraftSettings) -> Result<(), String> {
+    if s.airspeed_min >= s.airspeed_max {
+        return Err(format!("ENV_VEL_MIN ({}) must be below ENV_VEL_MAX ({})", s.airspeed_min, s.airspeed_max));
+    }
+    let airframe = sim_bridge::airframe::Airframe::f16();
+    crate::control::aircraft::AircraftController::new(*s, &airframe, Default::default())
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+}
+
+/// Reads a parameter file on top of the defaults.
+pub fn load(path: &Path) -> Result<AircraftSettings, ParamError> {
+    let shown = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ParamError::Io { path: shown.clone(), source })?;
+    parse_onto(&text, &shown, &AircraftSettings::default())
+}
+
+/// Applies `NAME=VALUE` (table units) to `s`.
+pub fn assign(s: &mut AircraftSettings, assignment: &str) -> Result<(), ParamError> {
+    let (name, value) = assignment
+        .split_once('=')
+        .ok_or_else(|| ParamError::Assignment(format!("--set wants NAME=VALUE, got {assignment:?}")))?;
+    let name = name.trim();
+    let (_, def) =
+        find(name).ok_or_else(|| ParamError::Assignment(format!("unknown parameter {name}{}", suggestion(name))))?;
+    let v: f64 = value
+        .trim()
+        .parse()
+        .map_err(|_| ParamError::Assignment(format!("{name}: {:?} is not a number", value.trim())))?;
+    let mut next = *s;
+    def.set(&mut next, v).map_err(ParamError::Assignment)?;
+    check_consistent(&next).map_err(ParamError::Assignment)?;
+    *s = next;
+    Ok(())
+}
+
+/// A complete parameter file for `s`, one commented line per parameter.
+pub fn render(s: &AircraftSettings, title: &str) -> String {
+    let mut out = String::new();
+    for line in title.lines() {
+        out.push_str("# ");
+        out.push_str(line);
+        out.push('\n');
+    }
+    out.push_str("# NAME = value   # unit: doc [min..max]\n\n");
+    for d in table() {
+        let v = d.get(s);
+        let shown = if d.integer { format!("{v:.0}") } else { format_real(v) };
+        let unit = if d.unit.is_empty() { String::new() } else { format!("{}: ", d.unit) };
+        out.push_str(&format!("{:<16} = {:<12} # {unit}{} [{}..{}]\n", d.name, shown, d.doc, d.min, d.max));
+    }
+    out
+}
+
+/// The shortest text that reads back as exactly `v`.
+fn format_real(v: f64) -> String {
+    let s = format!("{v}");
+    if s.contains('.') || s.contains('e') {
+        s
+    } else {
+        format!("{s}.0")
+    }
+}

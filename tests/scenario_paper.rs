@@ -1,0 +1,77 @@
+//! The paper's experiment (params/scenarios/paper.toml), flown in process: the
+//! faithful reproduction with the paper's settings, and our defaults against the
+//! baselines.
+use std::path::Path;
+
+use cfbs::control::aircraft::AircraftSettings;
+use cfbs::scenario::runner::{run, Baseline, Metrics, RunOptions};
+use cfbs::scenario::Scenario;
+use sim_bridge::airframe::Airframe;
+
+fn root(p: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
+
+fn fly(settings: AircraftSettings, baseline: Baseline) -> Metrics {
+    let sc = Scenario::load(&root("params/scenarios/paper.toml")).expect("paper scenario");
+    let r = run(&sc, &Airframe::f16(), &RunOptions { settings, pid: Default::default(), baseline }).expect("run");
+    assert_eq!(r.trace.rows.len(), 4000, "20 s at 200 Hz");
+    r.metrics
+}
+
+#[test]
+fn the_shipped_parameter_files_are_the_presets() {
+    let paper = cfbs::params::load(&root("params/paper.toml")).expect("paper.toml");
+    assert_eq!(paper, AircraftSettings::paper());
+    let default = cfbs::params::load(&root("params/default.toml")).expect("default.toml");
+    assert_eq!(default, AircraftSettings::default());
+}
+
+#[test]
+fn faithful_reproduction_with_the_papers_settings() {
+    let paper = cfbs::params::load(&root("params/paper.toml")).expect("paper.toml");
+    let m = fly(paper, Baseline::None);
+    eprintln!("paper: {m:?}");
+    assert!(!m.diverged);
+    assert!(m.rms_deg.alpha <= 0.6, "alpha {}", m.rms_deg.alpha);
+    assert!(m.rms_deg.beta <= 0.1, "beta {}", m.rms_deg.beta);
+    assert!(m.rms_deg.mu <= 2.0, "mu {}", m.rms_deg.mu);
+    assert!(m.saturation_fraction <= 0.02);
+    let no_nn = fly(paper, Baseline::NoNn);
+    let gain = 1.0 - m.rms_deg.alpha / no_nn.rms_deg.alpha;
+    assert!(gain >= 0.20, "the network lowers RMS alpha by {:.1} % against no-nn", 100.0 * gain);
+}
+
+#[test]
+fn defaults_beat_the_paper_and_the_baselines() {
+    let s = AircraftSettings::default();
+    let m = fly(s, Baseline::None);
+    eprintln!("defaults: {m:?}");
+    assert!(!m.diverged);
+    assert!(m.rms_deg.alpha <= 0.2, "alpha {}", m.rms_deg.alpha);
+    assert!(m.rms_deg.beta <= 0.04, "beta {}", m.rms_deg.beta);
+    assert!(m.rms_deg.mu <= 0.6, "mu {}", m.rms_deg.mu);
+    assert!(m.delta1_nrmse_channels.alpha <= 0.5, "delta1 nrmse alpha {}", m.delta1_nrmse_channels.alpha);
+    assert!(m.saturation_fraction <= 0.02);
+
+    let no_nn = fly(s, Baseline::NoNn);
+    assert!(m.rms_deg.alpha < no_nn.rms_deg.alpha && m.rms_deg.beta < no_nn.rms_deg.beta);
+    // μ: the network is off on μ (CFBS_GAM1_M = 0), so μ ties no-nn (within 1 %).
+    assert!(m.rms_deg.mu <= 1.01 * no_nn.rms_deg.mu, "mu {} vs no-nn {}", m.rms_deg.mu, no_nn.rms_deg.mu);
+
+    let exact = fly(s, Baseline::ExactModel);
+    assert!(!exact.diverged);
+    assert!(m.rms_deg.alpha < exact.rms_deg.alpha, "alpha {} vs exact-model {}", m.rms_deg.alpha, exact.rms_deg.alpha);
+
+    let pid = fly(s, Baseline::Pid);
+    assert!(m.rms_deg.alpha < pid.rms_deg.alpha, "alpha {} vs pid {}", m.rms_deg.alpha, pid.rms_deg.alpha);
+    assert!(m.rms_deg.beta < pid.rms_deg.beta, "beta {} vs pid {}", m.rms_deg.beta, pid.rms_deg.beta);
+    assert!(m.rms_deg.mu < pid.rms_deg.mu, "mu {} vs pid {}", m.rms_deg.mu, pid.rms_deg.mu);
+}
+
+#[test]
+fn runs_are_deterministic() {
+    let a = fly(AircraftSettings::default(), Baseline::None);
+    let b = fly(AircraftSettings::default(), Baseline::None);
+    assert_eq!(a, b);
+}
