@@ -10,5 +10,6 @@
 
 pub mod cli;
 pub mod control;
+pub mod link;
 pub mod params;
 pub mod scenario;

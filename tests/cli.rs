@@ -32,7 +32,7 @@ fn scenario_run_json_has_the_documented_fields_and_baselines() {
         assert!(v["baselines"][b]["rms_deg"]["alpha"].is_f64(), "baseline {b} in {out}");
     }
     // --set changes the run; the paper file reproduces the paper
-    let (_, out2, _) = cfbs(&["scenario", "run", "params/scenarios/paper.toml", "--json", "--set", "CFBS_K1=6"]);
+    let (_, out2, _) = cfbs(&["scenario", "run", "params/scenarios/paper.toml", "--json", "--set", "CFBS_K1_A=6"]);
     let v2: serde_json::Value = serde_json::from_str(&out2).expect("json");
     assert_ne!(v2["rms_deg"]["alpha"], v["rms_deg"]["alpha"]);
     assert_eq!(v2["baselines"], serde_json::json!({}));
@@ -68,10 +68,10 @@ fn scenario_run_out_writes_the_csv_and_the_plots() {
 fn bad_input_exits_1_with_a_clear_message() {
     let dir = tempfile::tempdir().expect("tempdir");
     let p = dir.path().join("bad.toml");
-    std::fs::write(&p, "CFBS_K1 = 8.0\nCFBS_K2 = -3.0\n").expect("write");
+    std::fs::write(&p, "CFBS_K1_A = 8.0\nCFBS_K2_Q = -3.0\n").expect("write");
     let (code, _, err) = cfbs(&["params", "check", p.to_str().expect("utf8")]);
     assert_eq!(code, 1);
-    assert!(err.contains("bad.toml:2:") && err.contains("CFBS_K2"), "{err}");
+    assert!(err.contains("bad.toml:2:") && err.contains("CFBS_K2_Q"), "{err}");
     let (code, out, _) = cfbs(&["params", "check", "params/default.toml"]);
     assert_eq!(code, 0);
     assert!(out.contains("ok"));
@@ -94,10 +94,10 @@ fn params_list_shows_every_parameter() {
     assert_eq!(code, 0, "{err}");
     let rows: Vec<serde_json::Value> = serde_json::from_str(&out).expect("json");
     assert_eq!(rows.len(), cfbs::params::table().len());
-    let k1 = rows.iter().find(|r| r["name"] == "CFBS_K1").expect("CFBS_K1");
+    let k1 = rows.iter().find(|r| r["name"] == "CFBS_K1_A").expect("CFBS_K1_A");
     assert_eq!(k1["value"], k1["default"]);
     let (_, out, _) = cfbs(&["params", "list", "--params", "params/paper.toml", "--json"]);
     let rows: Vec<serde_json::Value> = serde_json::from_str(&out).expect("json");
-    let k1 = rows.iter().find(|r| r["name"] == "CFBS_K1").expect("CFBS_K1");
+    let k1 = rows.iter().find(|r| r["name"] == "CFBS_K1_A").expect("CFBS_K1_A");
     assert_eq!(k1["value"], 8.0);
 }

@@ -63,16 +63,16 @@ fn bad_scenarios_are_refused_with_file_and_line() {
 fn parameter_files_are_refused_with_file_line_and_reason() {
     let base = AircraftSettings::default();
     // a typo, with a suggestion
-    let text = "CFBS_K1 = 9.0\nCFBS_KK2 = 20.0\n";
+    let text = "CFBS_K1_A = 9.0\nCFBS_K2_QQ = 20.0\n";
     let e = params::parse_onto(text, "p.toml", &base).expect_err("typo");
     assert_eq!(e.line(), Some(2));
-    assert!(e.to_string().contains("did you mean CFBS_K2"), "{e}");
+    assert!(e.to_string().contains("did you mean CFBS_K2_Q"), "{e}");
     // a wrong type
-    let e = params::parse_onto("CFBS_K1 = \"fast\"\n", "p.toml", &base).expect_err("type");
+    let e = params::parse_onto("CFBS_K1_A = \"fast\"\n", "p.toml", &base).expect_err("type");
     assert_eq!(e.line(), Some(1));
     assert!(e.to_string().contains("takes a number"), "{e}");
     // out of range
-    let e = params::parse_onto("\n\nCFBS_K2 = 1000.0\n", "p.toml", &base).expect_err("range");
+    let e = params::parse_onto("\n\nCFBS_K2_Q = 1000.0\n", "p.toml", &base).expect_err("range");
     assert_eq!(e.line(), Some(3));
     assert!(e.to_string().contains("outside its range"), "{e}");
     // a choice that is not a whole number
@@ -83,9 +83,9 @@ fn parameter_files_are_refused_with_file_line_and_reason() {
         params::parse_onto("ENV_VEL_MIN = 250.0\nENV_VEL_MAX = 200.0\n", "p.toml", &base).expect_err("inconsistent");
     assert!(e.to_string().contains("ENV_VEL_MIN"), "{e}");
     // a good file applies exactly what it says and keeps the rest
-    let s = params::parse_onto("CFBS_K1 = 9.0\nSURF_LIM_AIL = 20\nCFBS_SAT_COMP = false\n", "p.toml", &base)
+    let s = params::parse_onto("CFBS_K1_A = 9.0\nSURF_LIM_AIL = 20\nCFBS_SAT_COMP = false\n", "p.toml", &base)
         .expect("valid");
-    assert_eq!(s.k1, 9.0);
+    assert_eq!(s.k1[0], 9.0);
     assert!((s.surface_limit[0] - 20f64.to_radians()).abs() < 1e-15);
     assert!(!s.saturation_compensation);
     assert_eq!(s.k2, base.k2);
@@ -94,9 +94,9 @@ fn parameter_files_are_refused_with_file_line_and_reason() {
 #[test]
 fn set_assignments_are_validated_like_the_file() {
     let mut s = AircraftSettings::default();
-    params::assign(&mut s, "CFBS_K1=7.5").expect("valid");
-    assert_eq!(s.k1, 7.5);
-    for bad in ["CFBS_K1", "CFBS_K1=abc", "CFBS_K1=nan", "NOPE=1", "CFBS_K1=-1"] {
+    params::assign(&mut s, "CFBS_K1_A=7.5").expect("valid");
+    assert_eq!(s.k1[0], 7.5);
+    for bad in ["CFBS_K1_A", "CFBS_K1_A=abc", "CFBS_K1_A=nan", "NOPE=1", "CFBS_K1_A=-1"] {
         let before = s;
         assert!(params::assign(&mut s, bad).is_err(), "{bad}");
         assert_eq!(s, before, "nothing half-applied by {bad}");

@@ -9,6 +9,7 @@
 //! - [`sim`]: the executive — actuators, disturbances, integrator, state delay.
 //! - [`trim`]: level, turning and pull-up trim.
 //! - [`cli`]: the `sim-bridge` command line (the binary is a thin wrapper).
+//! - [`wire`]: MAVLink — the generated cfbs dialect, the datagram codec and the HIL messages.
 //!
 //! SI units and radians at every public interface.
 
@@ -17,3 +18,4 @@ pub mod cli;
 pub mod dynamics;
 pub mod sim;
 pub mod trim;
+pub mod wire;

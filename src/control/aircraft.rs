@@ -42,10 +42,10 @@ pub enum NnInput {
 /// `cfbs::params` binds each field to a named parameter with its range and doc.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AircraftSettings {
-    /// Outer-loop gain k1, 1/s.
-    pub k1: f64,
-    /// Inner-loop gain k2, 1/s.
-    pub k2: f64,
+    /// Outer-loop gains k1 on [α, β, μ], 1/s (the paper: one scalar).
+    pub k1: [f64; 3],
+    /// Inner-loop gains k2 on [p, q, r], 1/s (the paper: one scalar).
+    pub k2: [f64; 3],
     /// Ξ1 diagonal (NN1 adaptation gains).
     pub xi1: [f64; NODES],
     /// Ξ2 diagonal (NN2 adaptation gains).
@@ -111,8 +111,8 @@ impl AircraftSettings {
     /// of (−0.5, 0.5)³, width 1, e = x̃, first-order prefilter, 100 % aero error).
     pub fn paper() -> Self {
         AircraftSettings {
-            k1: 8.0,
-            k2: 6.0,
+            k1: [8.0; 3],
+            k2: [6.0; 3],
             xi1: [0.5; NODES],
             xi2: [1e-2, 1e-2, 1e-2, 1e-2, 1e-1, 1e-2, 1e-1, 1e-1],
             nn1_channel_gain: [1.0; 3],
@@ -154,8 +154,8 @@ impl Default for AircraftSettings {
         AircraftSettings {
             // k2 > k1, as the paper itself advises; the nominal g2 is twice the true one,
             // so the inner loop really runs at k2/2.
-            k1: 10.0,
-            k2: 25.0,
+            k1: [10.0; 3],
+            k2: [25.0; 3],
             // NN1 learns fast (with Ξ1 = 0.5 it is a slow integrator and barely helps);
             // it learns α and β, but not μ (learning μ made roll reversals worse).
             xi1: [10.0; NODES],
@@ -290,8 +290,8 @@ fn core_config(s: &AircraftSettings) -> Result<CfbsConfig<2, 3, 3, NODES>, Confi
         mag_limit: SVector::repeat(s.filter_rate_cmd_limit),
         rate_limit: SVector::repeat(s.filter_accel_limit),
     };
-    let block = |k: f64, xi: &[f64; NODES], sigma: f64| BlockConfig {
-        k: SVector::repeat(k),
+    let block = |k: [f64; 3], xi: &[f64; NODES], sigma: f64| BlockConfig {
+        k: Vector3::from(k),
         rbf,
         adaptation: AdaptationConfig { gain: SVector::from_column_slice(xi), sigma, w_max: s.w_max },
         filter,
@@ -394,8 +394,8 @@ impl AircraftController {
         } else {
             self.core.set_channel_gain(0, Vector3::from(s.nn1_channel_gain))?;
             self.core.set_channel_gain(1, Vector3::from(s.nn2_channel_gain))?;
-            self.core.set_k(0, SVector::repeat(s.k1))?;
-            self.core.set_k(1, SVector::repeat(s.k2))?;
+            self.core.set_k(0, Vector3::from(s.k1))?;
+            self.core.set_k(1, Vector3::from(s.k2))?;
             self.core.set_xi_gain(0, SVector::from_column_slice(&s.xi1))?;
             self.core.set_xi_gain(1, SVector::from_column_slice(&s.xi2))?;
             self.core.set_sigma(0, s.sigma1)?;
@@ -483,6 +483,13 @@ impl AircraftController {
             saturated: [false; 3],
             fault: true,
         }
+    }
+
+    /// Resets the prefilter, command filters and compensators, keeping the learnt
+    /// weights and the airspeed integrator (after a time jump or a gap in the state).
+    pub fn reset_filters(&mut self) {
+        self.core.reset_filters();
+        self.initialized = false;
     }
 
     /// Resets filters, compensators, adaptation and the airspeed integrator.

@@ -261,6 +261,19 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
         self.status = CfbsStatus::default();
     }
 
+    /// Resets the command filters and compensators but keeps the learnt weights (after a
+    /// time jump: the filters' history is meaningless, the network's knowledge is not).
+    /// The next step is a first step.
+    pub fn reset_filters(&mut self) {
+        for c in &mut self.comp {
+            c.reset();
+        }
+        for f in &mut self.filters {
+            f.reset(&SVector::zeros());
+        }
+        self.initialized = false;
+    }
+
     /// One control step at t_k; `dt` = t_k − t_{k−1} in s (ignored on a first step).
     /// Returns u = α_B (unsaturated; the caller applies its limits and reports the applied
     /// value next step in `u_applied`). See the module docs for the ordering.

@@ -97,16 +97,20 @@ impl PidSettings {
 }
 
 impl Default for PidSettings {
-    /// The gains found by `cargo run --release --example tune_pid` (see `docs/pid-tuning.md`);
-    /// limits as documented on the fields; prefilter, envelope and airspeed hold taken from
-    /// [`AircraftSettings::default`] so that both controllers track the same y_c.
+    /// The gains found by `cargo run --release --example tune_pid` (cost 0.3345: the mean
+    /// of J over the nominal, 20 ms-delay and rate-gain ×2 flights of its tuning manoeuvre;
+    /// nominal J 0.3259, nominal RMS errors [α, β, μ] = [0.081, 0.079, 0.76]°; see
+    /// `docs/pid-tuning.md`). The rate integrators tuned to zero on that exact,
+    /// disturbance-free plant. Limits as documented on the fields; the prefilter, envelope
+    /// and airspeed hold are [`AircraftSettings::default`]'s, so both controllers track the
+    /// same y_c (tuned with its second-order prefilter, τ = 0.33 s).
     fn default() -> Self {
         let a = AircraftSettings::default();
         PidSettings {
-            angle_p: [15.75, 13.0, 1.925],
-            rate_p: [0.22, 0.2992, 4.4],
-            rate_i: [0.385, 0.0, 0.0],
-            rate_ff: [0.045, 0.19, 0.22],
+            angle_p: [15.0, 9.45, 2.64],
+            rate_p: [0.1875, 0.21, 1.0],
+            rate_i: [0.0, 0.0, 0.0],
+            rate_ff: [0.0315, 0.106875, 0.11664],
             rate_sp_limit: [1.5, 0.5, 0.5],
             integrator_limit: [15f64.to_radians(); 3],
             surface_limit: a.surface_limit,
@@ -391,8 +395,11 @@ impl PidController {
         }
         let throttle = (throttle_p + v_int).clamp(0.0, 1.0);
 
-        let finite = u.iter().chain(integ.iter()).chain(yc.iter()).all(|x| x.is_finite())
+        // inputs too: a non-finite command on the first step after a reset leaves y_c finite
+        let finite = u.iter().chain(integ.iter()).chain(yc.iter()).chain(r.iter()).all(|x| x.is_finite())
+            && x1.iter().chain(x2.iter()).all(|x| x.is_finite())
             && throttle.is_finite()
+            && v_cmd.is_finite()
             && v_int.is_finite();
         let out = if finite {
             self.integrator = integ;
@@ -422,5 +429,230 @@ impl PidController {
             faults: self.faults,
         };
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::runner::measure;
+    use sim_bridge::airframe::Airframe;
+    use sim_bridge::sim::{Command, SimConfig, Simulator};
+    use sim_bridge::trim::{trim, Manoeuvre, Trim, TrimRequest};
+
+    const V: f64 = 238.9;
+
+    fn level_trim() -> (Airframe, Trim) {
+        let af = Airframe::f16();
+        let t =
+            trim(&af, &TrimRequest { speed_mps: V, altitude_m: 3048.0, xcg_chord: 0.35, manoeuvre: Manoeuvre::Level })
+                .expect("level trim");
+        (af, t)
+    }
+
+    fn trim_point(t: &Trim) -> TrimPoint {
+        let c = t.command();
+        TrimPoint { surfaces: c.surfaces, throttle: c.throttle }
+    }
+
+    /// Flies `settings` on the exact model (default actuators, 5 ms state delay) from the
+    /// level trim with the setpoint trim + (Δα, μ) from `t_step`, for `t_end` s; returns the
+    /// largest |x1 − command| per channel over [t_check, t_end] (rad).
+    fn fly_step(settings: PidSettings, d_alpha: f64, mu: f64, t_step: f64, t_check: f64, t_end: f64) -> [f64; 3] {
+        let (af, t) = level_trim();
+        let config = SimConfig { state_delay_s: 0.005, ..SimConfig::default() };
+        let mut sim = Simulator::new(af, config, t.body_state(), t.command()).expect("simulator");
+        let mut pid = PidController::new(settings, trim_point(&t)).expect("settings");
+        let dt = config.frame_s;
+        let mut seen = sim.observe();
+        let mut worst = [0.0f64; 3];
+        for k in 0..(t_end / dt).round() as usize {
+            let time = k as f64 * dt;
+            let on = time >= t_step;
+            let sp = Setpoint {
+                alpha_rad: t.alpha_rad + if on { d_alpha } else { 0.0 },
+                beta_rad: 0.0,
+                mu_rad: if on { mu } else { 0.0 },
+                airspeed_mps: V,
+            };
+            let truth = sim.observe();
+            if time >= t_check {
+                let w = &truth.wind;
+                let e = [w.alpha_rad - sp.alpha_rad, w.beta_rad, wrap_pi(w.mu_rad - sp.mu_rad)];
+                for i in 0..3 {
+                    worst[i] = worst[i].max(e[i].abs());
+                }
+            }
+            let out = pid.update(&measure(&seen), &sp, dt);
+            assert!(!out.fault, "fault at {time} s");
+            seen = sim.step(&Command { throttle: out.throttle, surfaces: out.surfaces });
+        }
+        worst
+    }
+
+    #[test]
+    fn tuned_pid_tracks_an_alpha_step_within_0_3_deg_after_3_s() {
+        let worst = fly_step(PidSettings::default(), 2f64.to_radians(), 0.0, 0.5, 3.5, 5.0);
+        assert!(worst[0] < 0.3f64.to_radians(), "alpha error {:.3} deg", worst[0].to_degrees());
+        assert!(worst[1] < 0.3f64.to_radians(), "beta error {:.3} deg", worst[1].to_degrees());
+        // the bound discriminates: a weak angle loop (1/s) leaves a steady error above it
+        let weak = PidSettings { angle_p: [1.0, 9.45, 2.64], ..PidSettings::default() };
+        let worst = fly_step(weak, 2f64.to_radians(), 0.0, 0.5, 3.5, 5.0);
+        assert!(worst[0] > 0.3f64.to_radians(), "weak alpha loop error {:.3} deg", worst[0].to_degrees());
+    }
+
+    #[test]
+    fn tuned_pid_tracks_a_mu_step_within_2_deg_after_4_s() {
+        let worst = fly_step(PidSettings::default(), 0.0, 20f64.to_radians(), 0.5, 4.5, 6.0);
+        assert!(worst[2] < 2f64.to_radians(), "mu error {:.3} deg", worst[2].to_degrees());
+        assert!(worst[1] < 0.5f64.to_radians(), "beta error {:.3} deg", worst[1].to_degrees());
+        assert!(worst[0] < 0.5f64.to_radians(), "alpha error {:.3} deg", worst[0].to_degrees());
+    }
+
+    fn level_measurement(t: &Trim) -> Measurement {
+        Measurement {
+            vt_mps: V,
+            alpha_rad: t.alpha_rad,
+            beta_rad: 0.0,
+            phi_rad: 0.0,
+            theta_rad: t.theta_rad,
+            omega_b_radps: Vector3::zeros(),
+            alt_m: 3048.0,
+        }
+    }
+
+    fn level_setpoint(t: &Trim) -> Setpoint {
+        Setpoint { alpha_rad: t.alpha_rad, beta_rad: 0.0, mu_rad: 0.0, airspeed_mps: V }
+    }
+
+    #[test]
+    fn non_finite_input_commands_trim_with_fault_and_recovers() {
+        let (_, t) = level_trim();
+        let tp = trim_point(&t);
+        let mut pid = PidController::new(PidSettings::default(), tp).expect("settings");
+        let good = level_measurement(&t);
+        let sp = level_setpoint(&t);
+        // move away from trim first, so that a trim output is distinguishable
+        let mut m = good;
+        m.omega_b_radps = Vector3::new(0.2, 0.1, -0.1);
+        pid.update(&good, &sp, 0.005);
+        let moved = pid.update(&m, &sp, 0.005);
+        assert!(!moved.fault);
+        assert_ne!(moved.surfaces, tp.surfaces);
+
+        m.alpha_rad = f64::NAN;
+        let out = pid.update(&m, &sp, 0.005);
+        assert!(out.fault);
+        assert_eq!(out.surfaces, tp.surfaces);
+        assert_eq!(out.throttle, tp.throttle);
+        assert_eq!(pid.status().faults, 1);
+        assert!(pid.status().output.fault);
+
+        let bad_sp = Setpoint { mu_rad: f64::INFINITY, ..sp };
+        let out = pid.update(&good, &bad_sp, 0.005);
+        assert!(out.fault && out.surfaces == tp.surfaces);
+        assert_eq!(pid.status().faults, 2);
+
+        // finite again: flies on, with finite integrators
+        let out = pid.update(&good, &sp, 0.005);
+        assert!(!out.fault);
+        assert!(out.surfaces.to_vector().iter().all(|v| v.is_finite()));
+        assert!(pid.status().integrator.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn integrators_do_not_wind_up_under_saturation() {
+        let (_, t) = level_trim();
+        let tp = trim_point(&t);
+        let sp = level_setpoint(&t);
+        let mut m = level_measurement(&t);
+        // a large, persistent rate error the surfaces cannot remove
+        m.omega_b_radps = Vector3::new(-3.0, -1.5, -1.5);
+        let run = |s: PidSettings, m: &Measurement| {
+            let mut pid = PidController::new(s, tp).expect("settings");
+            for _ in 0..2000 {
+                pid.update(m, &sp, 0.005);
+            }
+            pid
+        };
+
+        // I alone drives the surfaces, with a clamp (1 rad) too wide to be what bounds it
+        let s = PidSettings {
+            rate_p: [0.0; 3],
+            rate_ff: [0.0; 3],
+            rate_i: [2.0; 3],
+            integrator_limit: [1.0; 3],
+            ..PidSettings::default()
+        };
+        let mut pid = run(s, &m);
+        let st = pid.status();
+        for i in 0..3 {
+            // integration stopped at the surface limit: the raw command ends within one
+            // integration step of it, and the integrator far inside its clamp
+            let step = s.rate_i[i] * st.rate_error[i].abs() * 0.005;
+            let u = st.u_raw[i].abs();
+            assert!((u - s.surface_limit[i]).abs() <= step + 1e-12, "u_raw[{i}] = {}: {st:?}", st.u_raw[i]);
+            assert!(st.integrator[i].abs() < 0.5, "integrator[{i}] = {}", st.integrator[i]);
+        }
+        // so the surfaces come off the stop at once when the error reverses
+        let before = st.output.surfaces.to_vector();
+        let rev = Measurement { omega_b_radps: -m.omega_b_radps, ..m };
+        let after = pid.update(&rev, &sp, 0.005).surfaces.to_vector();
+        for i in 0..3 {
+            assert!(after[i].abs() < before[i].abs(), "axis {i}: {} -> {}", before[i], after[i]);
+        }
+
+        // P alone saturates the surfaces: the integrators do not move at all
+        let s =
+            PidSettings { rate_i: [2.0; 3], integrator_limit: [1.0; 3], rate_p: [0.5; 3], ..PidSettings::default() };
+        let st = run(s, &m).status();
+        assert!(st.output.saturated.iter().all(|x| *x), "{st:?}");
+        assert!(st.integrator.iter().all(|v| *v == 0.0), "{:?}", st.integrator);
+
+        // the clamp holds where the surfaces do not saturate
+        let lim = 2f64.to_radians();
+        let s = PidSettings {
+            rate_p: [0.0; 3],
+            rate_ff: [0.0; 3],
+            rate_i: [2.0; 3],
+            integrator_limit: [lim; 3],
+            ..PidSettings::default()
+        };
+        let st = run(s, &m).status();
+        assert!(st.output.saturated.iter().all(|x| !*x));
+        assert!(st.integrator.iter().all(|v| v.abs() <= lim + 1e-15), "{:?}", st.integrator);
+        assert!(st.integrator.iter().all(|v| v.abs() > 0.99 * lim), "{:?}", st.integrator);
+    }
+
+    #[test]
+    fn mu_error_is_wrapped_and_bad_settings_are_refused() {
+        let (_, t) = level_trim();
+        let mut pid = PidController::new(PidSettings::default(), trim_point(&t)).expect("settings");
+        // banked at +179°, commanded −179°: a 2° error the short way, not 358°
+        let mut m = level_measurement(&t);
+        m.alpha_rad = 0.0;
+        m.theta_rad = 0.0;
+        m.phi_rad = 179f64.to_radians();
+        let s = PidSettings { mu_max: std::f64::consts::PI, ..PidSettings::default() };
+        pid.set_settings(s).expect("settings");
+        let sp = Setpoint { mu_rad: -179f64.to_radians(), ..level_setpoint(&t) };
+        for _ in 0..600 {
+            pid.update(&m, &sp, 0.005);
+        }
+        // y_c has settled at −179° (as +181°): x̃μ = 179° − 181° = −2°
+        let st = pid.status();
+        assert!((st.angle_error[2] + 2f64.to_radians()).abs() < 1e-3, "mu error {}", st.angle_error[2]);
+        assert!(st.yc[2] > 180f64.to_radians(), "y_c turned the long way: {}", st.yc[2]);
+
+        for bad in [
+            PidSettings { angle_p: [-1.0, 1.0, 1.0], ..PidSettings::default() },
+            PidSettings { rate_i: [0.0, f64::NAN, 0.0], ..PidSettings::default() },
+            PidSettings { surface_limit: [0.0; 3], ..PidSettings::default() },
+            PidSettings { prefilter_tau: 0.0, ..PidSettings::default() },
+        ] {
+            assert!(matches!(PidController::new(bad, trim_point(&t)), Err(ConfigError::NonPositive { .. })));
+            assert!(pid.set_settings(bad).is_err());
+        }
+        assert_eq!(pid.settings(), &s);
     }
 }

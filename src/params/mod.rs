@@ -123,9 +123,12 @@ pub fn table() -> &'static [ParamDef] {
 
 fn build() -> Vec<ParamDef> {
     vec![
-        p!("CFBS_K1", 0.1, 100.0, "1/s", "Outer-loop (alpha, beta, mu) backstepping gain k1", |s| s.k1, |s, v| s.k1 =
-            v),
-        p!("CFBS_K2", 0.1, 200.0, "1/s", "Inner-loop (p, q, r) backstepping gain k2", |s| s.k2, |s, v| s.k2 = v),
+        p!("CFBS_K1_A", 0.1, 100.0, "1/s", "Outer-loop backstepping gain k1 on alpha", |s| s.k1[0], |s, v| s.k1[0] = v),
+        p!("CFBS_K1_B", 0.1, 100.0, "1/s", "Outer-loop backstepping gain k1 on beta", |s| s.k1[1], |s, v| s.k1[1] = v),
+        p!("CFBS_K1_M", 0.1, 100.0, "1/s", "Outer-loop backstepping gain k1 on mu", |s| s.k1[2], |s, v| s.k1[2] = v),
+        p!("CFBS_K2_P", 0.1, 200.0, "1/s", "Inner-loop backstepping gain k2 on p", |s| s.k2[0], |s, v| s.k2[0] = v),
+        p!("CFBS_K2_Q", 0.1, 200.0, "1/s", "Inner-loop backstepping gain k2 on q", |s| s.k2[1], |s, v| s.k2[1] = v),
+        p!("CFBS_K2_R", 0.1, 200.0, "1/s", "Inner-loop backstepping gain k2 on r", |s| s.k2[2], |s, v| s.k2[2] = v),
         xi!("CFBS_XI1_0", xi1, 0, "NN1 adaptation gain Xi1, node 0"),
         xi!("CFBS_XI1_1", xi1, 1, "NN1 adaptation gain Xi1, node 1"),
         xi!("CFBS_XI1_2", xi1, 2, "NN1 adaptation gain Xi1, node 2"),

@@ -188,7 +188,8 @@ fn arr(v: &Vector3<f64>) -> [f64; 3] {
     [v[0], v[1], v[2]]
 }
 
-fn out_of_envelope(o: &Observation) -> bool {
+/// True when the aircraft has left the envelope a run is scored in (or its state is not finite).
+pub fn out_of_envelope(o: &Observation) -> bool {
     let a = &o.air;
     let finite = [a.vt_mps, a.alpha_rad, a.beta_rad, a.phi_rad, a.theta_rad, a.alt_m].iter().all(|v| v.is_finite())
         && o.body.omega_b_radps.iter().all(|v| v.is_finite());
