@@ -1,15 +1,23 @@
 //! The `cfbs` command line (the binary is a thin wrapper over [`run`]).
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
 
 use clap::{Parser, Subcommand, ValueEnum};
 
 use crate::control::aircraft::AircraftSettings;
+use crate::daemon::{run_vehicle_link, LinkConfig, LinkError, NoObserver};
+use crate::link::{TlogError, TlogWriter};
 use crate::params::{self, ParamError};
+use crate::scenario::demo::{self, DemoError};
 use crate::scenario::report::{self, ReportError};
 use crate::scenario::runner::{self, Baseline, Metrics, RunError, RunOptions};
 use crate::scenario::{Scenario, ScenarioError};
+
+/// The bundled paper scenario (`cfbs demo`'s default, so it runs from any folder).
+pub const PAPER_SCENARIO: &str = include_str!("../params/scenarios/paper.toml");
 
 /// Command-line arguments.
 #[derive(Debug, Parser)]
@@ -23,6 +31,47 @@ pub struct Cli {
 /// Subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Cmd {
+    /// The daemon: serve the vehicle link (HIL_STATE_QUATERNION in, HIL_ACTUATOR_CONTROLS out)
+    /// until SIGINT/SIGTERM.
+    Run {
+        /// Controller parameter file (default: the built-in defaults = params/default.toml).
+        #[arg(long)]
+        params: Option<PathBuf>,
+        /// Vehicle (simulator) link: the UDP address to bind.
+        #[arg(long, default_value = "0.0.0.0:14560")]
+        vehicle: SocketAddr,
+        /// Write every packet in and out to this .tlog.
+        #[arg(long)]
+        tlog: Option<PathBuf>,
+        /// Feed setpoints from this scenario's program, by the vehicle's sim time (its initial
+        /// condition also sets the trim the controller falls back to).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Override one parameter (repeatable).
+        #[arg(long = "set", value_name = "NAME=VALUE")]
+        set: Vec<String>,
+    },
+    /// Fly a scenario with the daemon and sim-bridge in one process over loopback UDP.
+    Demo {
+        /// Scenario file (default: the bundled params/scenarios/paper.toml).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Controller parameter file (default: the built-in defaults).
+        #[arg(long)]
+        params: Option<PathBuf>,
+        /// Override one parameter (repeatable).
+        #[arg(long = "set", value_name = "NAME=VALUE")]
+        set: Vec<String>,
+        /// Real time instead of lockstep.
+        #[arg(long)]
+        realtime: bool,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// Folder for the tlog, CSV and plots (default: runs/<UTC time>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Scenarios: fly a setpoint program in process.
     #[command(subcommand)]
     Scenario(ScenarioCmd),
@@ -136,6 +185,12 @@ pub enum CliError {
     #[error("cannot write output: {0}")]
     Output(#[from] std::io::Error),
     /// JSON encoding failed.
+    #[error(transparent)]
+    Demo(#[from] DemoError),
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    #[error(transparent)]
+    Tlog(#[from] TlogError),
     #[error("cannot encode JSON: {0}")]
     Json(#[from] serde_json::Error),
 }
@@ -183,6 +238,19 @@ fn summary_line(name: &str, m: &Metrics) -> String {
 /// Runs one command, writing its output to `out`.
 pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
     match cli.command {
+        Cmd::Run { params, vehicle, tlog, scenario, set } => {
+            let settings = settings_from(&params, &set)?;
+            let scenario = scenario.as_deref().map(Scenario::load).transpose()?;
+            cmd_run(settings, vehicle, tlog.as_deref(), scenario, out)?;
+        }
+        Cmd::Demo { scenario, params, set, realtime, json, out: dir } => {
+            let scenario = match &scenario {
+                Some(p) => Scenario::load(p)?,
+                None => Scenario::parse(PAPER_SCENARIO, "params/scenarios/paper.toml (bundled)")?,
+            };
+            let settings = settings_from(&params, &set)?;
+            cmd_demo(&scenario, settings, realtime, json, dir, out)?;
+        }
         Cmd::Scenario(ScenarioCmd::Run { file, params, json, out: dir, set, baseline }) => {
             let scenario = Scenario::load(&file)?;
             let settings = settings_from(&params, &set)?;
@@ -278,6 +346,141 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
         Cmd::Params(ParamsCmd::Check { file }) => {
             params::load(&file)?;
             writeln!(out, "{}: ok", file.display())?;
+        }
+    }
+    Ok(())
+}
+
+fn runtime() -> std::io::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_current_thread().enable_all().build()
+}
+
+/// Resolves on SIGINT or SIGTERM.
+async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        if let Ok(mut term) = signal(SignalKind::terminate()) {
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+            return;
+        }
+    }
+    let _ = tokio::signal::ctrl_c().await;
+}
+
+fn cmd_run(
+    settings: AircraftSettings,
+    vehicle: SocketAddr,
+    tlog: Option<&Path>,
+    scenario: Option<Scenario>,
+    out: &mut impl Write,
+) -> Result<(), CliError> {
+    let airframe = sim_bridge::airframe::Airframe::f16();
+    // The trim the controller falls back to, at the scenario's initial condition (or the paper's).
+    let plan = match &scenario {
+        Some(s) => s.clone(),
+        None => Scenario::parse(PAPER_SCENARIO, "params/scenarios/paper.toml (bundled)")?,
+    };
+    let (_, trim_point) = runner::plant_for(&plan, &airframe)?;
+    let opts = RunOptions { settings, pid: Default::default(), baseline: Baseline::None };
+    let mut core = runner::core_for(&plan, &airframe, &opts, trim_point)?;
+    let mut tlog = tlog.map(TlogWriter::create).transpose()?;
+    let config = LinkConfig { program: scenario, ..LinkConfig::default() };
+    let rt = runtime()?;
+    let stats = rt.block_on(async {
+        let socket = tokio::net::UdpSocket::bind(vehicle).await?;
+        writeln!(out, "cfbs: vehicle link on {}", socket.local_addr()?)?;
+        out.flush()?;
+        let stats =
+            run_vehicle_link(&socket, &mut core, &config, tlog.as_mut(), &mut NoObserver, shutdown_signal()).await?;
+        Ok::<_, CliError>(stats)
+    })?;
+    writeln!(
+        out,
+        "cfbs: {} states answered, {} time resets, {} bad states, {} link losses; answer latency p50 {:.0} µs p99 {:.0} µs",
+        stats.answers, stats.core.time_resets, stats.core.bad_states, stats.link_losses, stats.latency_us_p50, stats.latency_us_p99
+    )?;
+    if let Some(t) = &tlog {
+        writeln!(out, "tlog {} ({} records)", t.path().display(), t.records())?;
+    }
+    Ok(())
+}
+
+fn cmd_demo(
+    scenario: &Scenario,
+    settings: AircraftSettings,
+    realtime: bool,
+    json: bool,
+    dir: Option<PathBuf>,
+    out: &mut impl Write,
+) -> Result<(), CliError> {
+    let airframe = sim_bridge::airframe::Airframe::f16();
+    let dir = dir.unwrap_or_else(|| {
+        demo::default_out_dir(SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs()))
+    });
+    let tlog_path = dir.join("flight.tlog");
+    let mut tlog = TlogWriter::create(&tlog_path)?;
+    let opts = RunOptions { settings, pid: Default::default(), baseline: Baseline::None };
+    let frames = (scenario.duration_s / scenario.plant.sample_time_s).round() as u64;
+    let bar = if json { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(frames) };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {msg} ({per_sec})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(format!("{} {}", scenario.name, if realtime { "real time" } else { "lockstep" }));
+    let mut on_frame = |k: u64, t_s: f64| {
+        if k % 20 == 0 {
+            bar.set_position(k);
+            bar.set_message(format!("t {t_s:5.2} / {} s", scenario.duration_s));
+        }
+    };
+    let r = runtime()?.block_on(demo::fly(scenario, &airframe, &opts, realtime, Some(&mut tlog), &mut on_frame))?;
+    bar.finish_and_clear();
+    let written = report::write_report(&r.trace, &dir)?;
+    let fps = r.frames as f64 / r.wall_s.max(1e-9);
+    if json {
+        let mut obj = metrics_json(&r.metrics);
+        obj["scenario"] = scenario.name.clone().into();
+        obj["duration_s"] = scenario.duration_s.into();
+        obj["baselines"] = serde_json::Map::new().into();
+        obj["frames"] = r.frames.into();
+        obj["wall_s"] = r.wall_s.into();
+        obj["frames_per_s"] = fps.into();
+        obj["mode"] = if realtime { "realtime" } else { "lockstep" }.into();
+        obj["tlog"] = tlog_path.display().to_string().into();
+        obj["answer_latency_us"] = serde_json::json!({
+            "p50": r.link.latency_us_p50, "p99": r.link.latency_us_p99, "max": r.link.latency_us_max,
+        });
+        obj["link"] = serde_json::to_value(&r.link)?;
+        writeln!(out, "{}", serde_json::to_string(&obj)?)?;
+    } else {
+        writeln!(
+            out,
+            "scenario {} ({} s) over UDP, {}: {} frames in {:.2} s ({:.0} frames/s)",
+            scenario.name,
+            scenario.duration_s,
+            if realtime { "real time" } else { "lockstep" },
+            r.frames,
+            r.wall_s,
+            fps
+        )?;
+        writeln!(out, "{}", summary_line("cfbs", &r.metrics))?;
+        writeln!(
+            out,
+            "daemon answer latency p50 {:.0} µs, p99 {:.0} µs, max {} µs; {} time resets, {} bad states",
+            r.link.latency_us_p50,
+            r.link.latency_us_p99,
+            r.link.latency_us_max,
+            r.link.core.time_resets,
+            r.link.core.bad_states
+        )?;
+        writeln!(out, "tlog {} ({} records)", tlog_path.display(), r.link.tlog_records)?;
+        for p in &written {
+            writeln!(out, "wrote {}", p.display())?;
         }
     }
     Ok(())

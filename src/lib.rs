@@ -5,11 +5,18 @@
 //! - [`control`]: pure math, no I/O, no clock, no allocation per step: RBF networks, the
 //!   second-order command filter, the reference prefilter, the compensator ξ, σ-modified
 //!   adaptation with a Frobenius-norm projection, and the n-block backstepping core.
+//! - [`params`]: the one parameter table (name, default, range, unit, doc) and its TOML files.
+//! - [`scenario`]: scenario programs, the deterministic in-process runner, metrics, reports,
+//!   and `cfbs demo` (the daemon flying sim-bridge over loopback UDP).
+//! - [`daemon`]: the vehicle loop's pure core and its UDP link (tokio).
+//! - [`link`]: the daemon's link layer: telemetry logs.
+//! - [`cli`]: the command line (the binary is a thin wrapper).
 //!
 //! The simulated aircraft, its nominal model and the wire live in [`sim_bridge`].
 
 pub mod cli;
 pub mod control;
+pub mod daemon;
 pub mod link;
 pub mod params;
 pub mod scenario;

@@ -90,6 +90,7 @@
       <field type="float[3]" name="x2_dot" units="rad/s/s">True [p_dot, q_dot, r_dot] of that state, disturbance included.</field>
       <field type="float[3]" name="disturbance_x1" units="rad/s">Disturbance added to [alpha_dot, beta_dot, mu_dot] at that state's time.</field>
       <field type="float[3]" name="disturbance_x2" units="rad/s/s">Disturbance added to [p_dot, q_dot, r_dot] at that state's time.</field>
+      <field type="uint8_t" name="lockstep">1: the simulator waits for the answer to this state before the next frame (lockstep); 0: real time.</field>
     </message>
   </messages>
 </mavlink>

@@ -1,4 +1,5 @@
-//! The `sim-bridge` command line: trim, state derivatives and open-loop flight.
+//! The `sim-bridge` command line: trim, state derivatives, open-loop flight and the HIL
+//! endpoint (`run`).
 //! Everything is SI except the surface deflections of the JSON interfaces, which
 //! say `_deg` in their names.
 
@@ -10,6 +11,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::airframe::{Airframe, AirframeError, Surfaces};
 use crate::dynamics::{self, BookState, ChannelDisturbance, Physics};
+use crate::hil::{self, HilConfig, HilError, HilStats, Pacing};
+use crate::scenario::{PlantError, Scenario, ScenarioError};
 use crate::sim::{SimConfig, SimConfigError, Simulator};
 use crate::trim::{trim, Manoeuvre, TrimError, TrimRequest};
 
@@ -71,7 +74,44 @@ pub enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Be the aircraft of a HIL link: send HIL_STATE_QUATERNION, HIL_SENSOR and CFBS_SIM_TRUTH
+    /// to cfbs, fly its HIL_ACTUATOR_CONTROLS.
+    #[command(allow_negative_numbers = true)]
+    Run {
+        /// The controller's vehicle port, host:port (cfbs listens on 14560 by default).
+        #[arg(long)]
+        cfbs: String,
+        /// Lockstep: the next frame only after the answer to this one (the default).
+        #[arg(long, conflicts_with = "realtime")]
+        lockstep: bool,
+        /// Real time: frames on the wall clock, the latest command held, trim without commands.
+        #[arg(long)]
+        realtime: bool,
+        /// Frame rate, Hz (the frame must be a whole number of milliseconds); default: the
+        /// scenario's sample time (200 Hz).
+        #[arg(long)]
+        rate: Option<f64>,
+        /// Scenario file for the plant and the initial condition (default: the paper's).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Flight time, s (sim time); default: the scenario's duration with --scenario, else
+        /// until Ctrl-C / SIGTERM.
+        #[arg(long)]
+        seconds: Option<f64>,
+        /// Local address to send from (default 0.0.0.0:0, or [::]:0 for an IPv6 target).
+        #[arg(long)]
+        bind: Option<String>,
+        /// Trim fallback after this long without a valid command (real time), ms.
+        #[arg(long, default_value_t = 500)]
+        command_timeout_ms: u64,
+        /// Print the statistics as one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
 }
+
+/// The plant `sim-bridge run` flies without `--scenario`: the paper's defaults.
+pub const DEFAULT_SCENARIO: &str = "name = \"default\"\nduration_s = 3600.0\n[[command]]\nt = 0.0\nalpha_deg = 0.5\n";
 
 /// Why a command failed.
 #[derive(Debug, thiserror::Error)]
@@ -96,6 +136,15 @@ pub enum CliError {
     /// A bad argument value.
     #[error("{0}")]
     Argument(String),
+    /// Bad scenario file.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The scenario's plant could not be built.
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+    /// The HIL endpoint failed.
+    #[error(transparent)]
+    Hil(#[from] HilError),
     /// Writing the output failed.
     #[error("cannot write output: {0}")]
     Output(#[from] std::io::Error),
@@ -336,6 +385,143 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
                 writeln!(out, "  north, east {:.2}, {:.2} m", b.north_m, b.east_m)?;
             }
         }
+        Cmd::Run { cfbs, lockstep: _, realtime, rate, scenario, seconds, bind, command_timeout_ms, json } => {
+            let args = RunArgs { cfbs, realtime, rate, scenario, seconds, bind, command_timeout_ms, json };
+            run_hil(&airframe, &args, out)?;
+        }
     }
     Ok(())
+}
+
+/// Arguments of `sim-bridge run`, after clap.
+#[derive(Debug, Clone)]
+pub struct RunArgs {
+    /// host:port of the controller.
+    pub cfbs: String,
+    /// Real time instead of lockstep.
+    pub realtime: bool,
+    /// Frame rate override, Hz.
+    pub rate: Option<f64>,
+    /// Scenario file.
+    pub scenario: Option<PathBuf>,
+    /// Flight time, s.
+    pub seconds: Option<f64>,
+    /// Local address.
+    pub bind: Option<String>,
+    /// Real-time trim fallback timeout, ms.
+    pub command_timeout_ms: u64,
+    /// JSON output.
+    pub json: bool,
+}
+
+fn resolve(what: &str, addr: &str) -> Result<std::net::SocketAddr, CliError> {
+    use std::net::ToSocketAddrs;
+    let bad = |reason: String| CliError::Argument(format!("{what} '{addr}': {reason} (expected host:port)"));
+    let mut all = addr.to_socket_addrs().map_err(|e| bad(e.to_string()))?;
+    all.next().ok_or_else(|| bad("no address found".into()))
+}
+
+/// `sim-bridge run`: builds the plant, binds the socket and flies on a current-thread tokio
+/// runtime until the flight time is over or Ctrl-C / SIGTERM; then prints the statistics.
+pub fn run_hil(airframe: &Airframe, args: &RunArgs, out: &mut impl Write) -> Result<HilStats, CliError> {
+    let target = resolve("--cfbs", &args.cfbs)?;
+    let bind: std::net::SocketAddr = match &args.bind {
+        Some(b) => b.parse().map_err(|e| CliError::Argument(format!("--bind '{b}': {e} (expected ip:port)")))?,
+        None if target.is_ipv6() => "[::]:0".parse().map_err(|e| CliError::Argument(format!("{e}")))?,
+        None => std::net::SocketAddr::from(([0, 0, 0, 0], 0)),
+    };
+    let mut scenario = match &args.scenario {
+        Some(p) => Scenario::load(p)?,
+        None => Scenario::parse(DEFAULT_SCENARIO, "built-in scenario")?,
+    };
+    if let Some(rate) = args.rate {
+        let ms = 1000.0 / rate;
+        if !(rate.is_finite() && rate > 0.0 && (ms - ms.round()).abs() < 1e-9 && (1.0..=1000.0).contains(&ms.round())) {
+            return Err(CliError::Argument(format!(
+                "--rate {rate}: the frame must be a whole number of milliseconds, 1 to 1000 (1000, 500, 250, 200, 100, ... Hz)"
+            )));
+        }
+        scenario.plant.sample_time_s = ms.round() / 1000.0;
+    }
+    let seconds = match (args.seconds, &args.scenario) {
+        (Some(s), _) => Some(s),
+        (None, Some(_)) => Some(scenario.duration_s),
+        (None, None) => None,
+    };
+    if let Some(s) = seconds {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(CliError::Argument(format!("--seconds must be a positive number, got {s}")));
+        }
+    }
+    let (mut sim, trim) = scenario.plant_sim(airframe)?;
+    let pacing = if args.realtime { Pacing::Realtime } else { Pacing::Lockstep };
+    let mut config = HilConfig::for_sim(target, pacing, &sim);
+    config.frames = seconds.map(|s| (s / sim.config().frame_s).round().max(1.0) as u64);
+    config.command_timeout = std::time::Duration::from_millis(args.command_timeout_ms);
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let stats = rt.block_on(async {
+        let socket = tokio::net::UdpSocket::bind(bind).await?;
+        tracing::info!(
+            local = %socket.local_addr()?, %target, ?pacing, frame_s = sim.config().frame_s, frames = ?config.frames,
+            "sim-bridge HIL endpoint up"
+        );
+        let stats = hil::run(&socket, &mut sim, trim, &config, shutdown_signal(), &mut |_, _| {}).await?;
+        Ok::<_, CliError>(stats)
+    })?;
+    let s = &stats;
+    if args.json {
+        writeln!(out, "{}", serde_json::to_string(s).map_err(|e| CliError::Argument(e.to_string()))?)?;
+    } else {
+        writeln!(
+            out,
+            "{:?} HIL flight to {target}: {} frames in {:.3} s wall, {:.3} s sim",
+            pacing,
+            s.frames,
+            s.wall_s,
+            sim.time_s()
+        )?;
+        writeln!(out, "  sent       {} frames, {} resends, {} heartbeats", s.sent, s.resends, s.heartbeats)?;
+        writeln!(
+            out,
+            "  commands   {} taken, {} stale, {} refused; {} trim fallbacks",
+            s.commands, s.stale_commands, s.refused_commands, s.trim_fallbacks
+        )?;
+        writeln!(
+            out,
+            "  received   {} frames, {} garbage bytes, {} bad CRC; {} socket errors",
+            s.codec.frames, s.codec.garbage_bytes, s.codec.bad_crc, s.socket_errors
+        )?;
+        if pacing == Pacing::Realtime {
+            writeln!(
+                out,
+                "  lateness   p50 {:.1} us, p99 {:.1} us, max {:.1} us",
+                s.lateness_us_p50, s.lateness_us_p99, s.lateness_us_max
+            )?;
+        }
+    }
+    Ok(stats)
+}
+
+/// Resolves on Ctrl-C or (Unix) SIGTERM.
+async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "cannot watch SIGTERM; Ctrl-C only");
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
 }

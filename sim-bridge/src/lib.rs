@@ -1,5 +1,5 @@
 //! `sim-bridge`: the bundled aircraft — a nonlinear 6-DOF F-16 (Stevens & Lewis)
-//! on a flat Earth, and (in later modules) its MAVLink HIL endpoint.
+//! on a flat Earth, and its MAVLink HIL endpoint.
 //!
 //! # Layout
 //! - [`airframe`]: the airframe file, tables, atmosphere, engine, aerodynamics,
@@ -8,14 +8,18 @@
 //!   13-state view.
 //! - [`sim`]: the executive — actuators, disturbances, integrator, state delay.
 //! - [`trim`]: level, turning and pull-up trim.
+//! - [`scenario`]: scenario files (setpoint program, plant, initial condition).
 //! - [`cli`]: the `sim-bridge` command line (the binary is a thin wrapper).
 //! - [`wire`]: MAVLink — the generated cfbs dialect, the datagram codec and the HIL messages.
+//! - [`hil`]: the HIL endpoint over UDP (`sim-bridge run`): lockstep and real-time pacing.
 //!
 //! SI units and radians at every public interface.
 
 pub mod airframe;
 pub mod cli;
 pub mod dynamics;
+pub mod hil;
+pub mod scenario;
 pub mod sim;
 pub mod trim;
 pub mod wire;

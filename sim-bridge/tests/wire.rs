@@ -120,7 +120,7 @@ fn every_dialect_message_round_trips() {
 fn cfbs_messages_round_trip_with_values() {
     let mut sim = paper_sim();
     let now = sim.step(&sim.command());
-    let truth = MavMessage::CFBS_SIM_TRUTH(sim_truth(&now, sim_time_usec(now.t_s), &now, sim_time_usec(now.t_s)));
+    let truth = MavMessage::CFBS_SIM_TRUTH(sim_truth(&now, sim_time_usec(now.t_s), &now, sim_time_usec(now.t_s), true));
     for msg in [status_msg(), setpoint_msg(), truth] {
         let (got, _) = decode_all(&frame_bytes(&HDR, &msg));
         assert_eq!(got.len(), 1);
@@ -128,7 +128,7 @@ fn cfbs_messages_round_trip_with_values() {
     }
     const { assert!(CFBS_STATUS_DATA::ENCODED_LEN <= 255) };
     assert_eq!(CFBS_STATUS_DATA::ENCODED_LEN, 190);
-    assert_eq!(CFBS_SIM_TRUTH_DATA::ENCODED_LEN, 108);
+    assert_eq!(CFBS_SIM_TRUTH_DATA::ENCODED_LEN, 109);
     assert_eq!(CFBS_SETPOINT_DATA::ENCODED_LEN, 22);
     assert_eq!((CFBS_SETPOINT_DATA::ID, CFBS_STATUS_DATA::ID, CFBS_SIM_TRUTH_DATA::ID), (52000, 52001, 52002));
 
@@ -427,13 +427,15 @@ fn sim_truth_takes_derivatives_from_the_sent_state() {
     let mut sim = paper_sim();
     let sent = sim.step(&sim.command());
     let now = sim.step(&sim.command());
-    let t = sim_truth(&now, sim_time_usec(now.t_s), &sent, sim_time_usec(sent.t_s));
+    let t = sim_truth(&now, sim_time_usec(now.t_s), &sent, sim_time_usec(sent.t_s), false);
     assert_eq!(t.time_usec, sim_time_usec(now.t_s));
     assert_eq!(t.state_time_usec, sim_time_usec(sent.t_s));
     assert!(t.time_usec > t.state_time_usec);
     assert_eq!(t.x1[0], now.wind.alpha_rad as f32);
     assert_eq!(t.x2_dot[1], sent.x2_dot[1] as f32);
     assert_eq!(t.airspeed, now.body.vt_mps() as f32);
+    assert_eq!(t.lockstep, 0);
+    assert_eq!(sim_truth(&now, 0, &sent, 0, true).lockstep, 1);
 }
 
 #[test]

@@ -208,6 +208,29 @@ pub struct Setpoint {
     pub airspeed_mps: f64,
 }
 
+impl Setpoint {
+    /// The setpoint clamped to an envelope (α in [alpha_min, alpha_max], |β| ≤ beta_max,
+    /// |μ| ≤ mu_max after wrapping to (−π, π], airspeed in [v_min, v_max]): ([α, β, μ], V, and
+    /// whether anything was clamped — wrapping μ alone is not clamping).
+    pub fn clamped(
+        &self,
+        alpha_min: f64,
+        alpha_max: f64,
+        beta_max: f64,
+        mu_max: f64,
+        v_min: f64,
+        v_max: f64,
+    ) -> (Vector3<f64>, f64, bool) {
+        let a = self.alpha_rad.clamp(alpha_min, alpha_max);
+        let b = self.beta_rad.clamp(-beta_max, beta_max);
+        let mu = super::wrap_pi(self.mu_rad);
+        let m = mu.clamp(-mu_max, mu_max);
+        let v = self.airspeed_mps.clamp(v_min, v_max);
+        let clamped = a != self.alpha_rad || b != self.beta_rad || m != mu || v != self.airspeed_mps;
+        (Vector3::new(a, b, m), v, clamped)
+    }
+}
+
 /// The trim the controller falls back to.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct TrimPoint {
@@ -422,12 +445,7 @@ impl AircraftController {
 
     fn clamp_setpoint(&self, sp: &Setpoint) -> (Vector3<f64>, f64, bool) {
         let s = &self.settings;
-        let a = sp.alpha_rad.clamp(s.alpha_min, s.alpha_max);
-        let b = sp.beta_rad.clamp(-s.beta_max, s.beta_max);
-        let m = super::wrap_pi(sp.mu_rad).clamp(-s.mu_max, s.mu_max);
-        let v = sp.airspeed_mps.clamp(s.airspeed_min, s.airspeed_max);
-        let clamped = a != sp.alpha_rad || b != sp.beta_rad || m != sp.mu_rad || v != sp.airspeed_mps;
-        (Vector3::new(a, b, m), v, clamped)
+        sp.clamped(s.alpha_min, s.alpha_max, s.beta_max, s.mu_max, s.airspeed_min, s.airspeed_max)
     }
 
     fn nn_inputs(&self, m: &Measurement, x1: &Vector3<f64>, x2: &Vector3<f64>) -> [SVector<f64, 3>; 2] {

@@ -311,12 +311,7 @@ impl PidController {
 
     fn clamp_setpoint(&self, sp: &Setpoint) -> (Vector3<f64>, f64, bool) {
         let s = &self.settings;
-        let a = sp.alpha_rad.clamp(s.alpha_min, s.alpha_max);
-        let b = sp.beta_rad.clamp(-s.beta_max, s.beta_max);
-        let m = wrap_pi(sp.mu_rad).clamp(-s.mu_max, s.mu_max);
-        let v = sp.airspeed_mps.clamp(s.airspeed_min, s.airspeed_max);
-        let clamped = a != sp.alpha_rad || b != sp.beta_rad || m != sp.mu_rad || v != sp.airspeed_mps;
-        (Vector3::new(a, b, m), v, clamped)
+        sp.clamped(s.alpha_min, s.alpha_max, s.beta_max, s.mu_max, s.airspeed_min, s.airspeed_max)
     }
 
     fn trim_output(&self) -> AircraftOutput {

@@ -1,7 +1,10 @@
 //! Scenarios: setpoint programs from files, the deterministic in-process runner,
 //! metrics, baselines, and reports (CSV and plots).
 
-pub mod file;
+/// Scenario files: the format lives in sim-bridge (the simulator reads the plant from it).
+pub use sim_bridge::scenario as file;
+pub mod demo;
+pub mod record;
 pub mod report;
 pub mod runner;
 pub mod trace;

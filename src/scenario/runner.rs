@@ -1,29 +1,32 @@
 //! The deterministic in-process runner: a scenario flown by a controller on the
 //! `sim-bridge` simulator, no sockets, with its metrics.
 //!
-//! Per control step k (t = k·Ts), in this order:
-//! 1. the truth now (`Simulator::observe`) is recorded for the metrics;
-//! 2. the controller gets the delayed observation the simulator returned last
-//!    (through [`measure`], the one place a simulator observation becomes a
-//!    measurement), the scenario's setpoint at t and dt = Ts;
-//! 3. its surfaces and throttle fly the next frame.
+//! Per frame k (sim time t_k), in this order, exactly as `sim-bridge run` and the daemon do it
+//! over UDP:
+//! 1. the truth now and the delayed observation the simulator returned last become
+//!    CFBS_SIM_TRUTH and HIL_STATE_QUATERNION (stamped t_k);
+//! 2. the daemon's [`VehicleCore`] answers the state with the scenario's setpoint at t_k
+//!    (dt from the time stamps) — HIL_ACTUATOR_CONTROLS;
+//! 3. a trace row is recorded from the truth and the core ([`record::row`]);
+//! 4. the answer, decoded as the simulator decodes it, flies the next frame.
 //!
 //! Errors are measured between the true [α, β, μ] and the prefiltered command yc at
 //! the same instant; Δ1 = ẋ1 − (f1 + g1·x2) is the simulator's true ẋ1 against the
 //! controller's nominal model at the state the controller saw.
 
-use nalgebra::Vector3;
-use sim_bridge::airframe::{Airframe, Surfaces};
-use sim_bridge::sim::{Command, DisturbanceConfig, Observation, SimConfig, SimConfigError, Simulator};
-use sim_bridge::trim::{trim, Manoeuvre, TrimError, TrimRequest};
-
-use super::file::Scenario;
-use super::trace::{Trace, TraceRow};
-use crate::control::aircraft::{
-    AircraftController, AircraftOutput, AircraftSettings, Measurement, Setpoint, TrimPoint,
+use sim_bridge::airframe::Airframe;
+use sim_bridge::sim::{Command, Observation, Simulator};
+use sim_bridge::wire::{
+    hil_state_quaternion, sim_time_usec, sim_truth, surfaces_from_actuator_controls, GeoOrigin, WireError,
 };
+
+use super::record;
+use super::trace::Trace;
+use crate::control::aircraft::{AircraftController, AircraftSettings, Measurement, Setpoint, TrimPoint};
 use crate::control::pid::{PidController, PidSettings};
-use crate::control::{wrap_pi, ConfigError, Prefilter};
+use crate::control::{wrap_pi, ConfigError};
+use crate::daemon::vehicle::{CoreConfig, Flier, VehicleCore};
+use sim_bridge::scenario::{PlantError, Scenario};
 
 /// Which controller flies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -111,18 +114,19 @@ pub struct RunResult {
 /// Why a run could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
-    /// The initial trim failed.
-    #[error("initial condition: {0}")]
-    Trim(#[from] TrimError),
-    /// A simulator setting was refused.
+    /// The plant (trim, simulator settings) could not be built.
     #[error(transparent)]
-    Sim(#[from] SimConfigError),
+    Plant(#[from] PlantError),
+    /// The controller's answer did not decode (it is never non-finite; a bug if seen).
+    #[error("controller answer: {0}")]
+    Wire(WireError),
     /// A controller setting was refused.
     #[error("controller settings: {0}")]
     Controller(#[from] ConfigError),
 }
 
-/// A simulator observation as the controller's measurement.
+/// A simulator observation as the controller's measurement, directly (no wire encoding): for
+/// tuning tools that fly the plant without the vehicle core.
 pub fn measure(o: &Observation) -> Measurement {
     Measurement {
         vt_mps: o.air.vt_mps,
@@ -135,57 +139,10 @@ pub fn measure(o: &Observation) -> Measurement {
     }
 }
 
-enum Flier {
-    Cfbs(Box<AircraftController>),
-    Pid(Box<PidController>),
-}
-
-impl Flier {
-    fn update(&mut self, m: &Measurement, sp: &Setpoint, dt: f64) -> AircraftOutput {
-        match self {
-            Flier::Cfbs(c) => c.update(m, sp, dt),
-            Flier::Pid(c) => c.update(m, sp, dt),
-        }
-    }
-}
-
 /// The simulator and trim for a scenario's plant and initial condition.
 pub fn plant_for(scenario: &Scenario, airframe: &Airframe) -> Result<(Simulator, TrimPoint), RunError> {
-    let ic = &scenario.initial;
-    let t = trim(
-        airframe,
-        &TrimRequest {
-            speed_mps: ic.speed_mps,
-            altitude_m: ic.altitude_m,
-            xcg_chord: 0.35,
-            manoeuvre: Manoeuvre::Level,
-        },
-    )?;
-    let mut book = t.book_state();
-    book.alpha_rad = ic.alpha_rad;
-    book.beta_rad = ic.beta_rad;
-    book.theta_rad = ic.alpha_rad;
-    book.phi_rad = 0.0;
-    book.p_radps = ic.omega_b_radps[0];
-    book.q_radps = ic.omega_b_radps[1];
-    book.r_radps = ic.omega_b_radps[2];
-    let p = &scenario.plant;
-    let mut config = SimConfig {
-        frame_s: p.sample_time_s,
-        state_delay_s: p.state_delay_s,
-        disturbance: DisturbanceConfig { enabled: p.disturbance, ..DisturbanceConfig::default() },
-        ..SimConfig::default()
-    };
-    if !p.actuator_lag {
-        config.actuators.lag_bandwidth_radps = None;
-    }
-    let cmd = t.command();
-    let sim = Simulator::new(airframe.clone(), config, book.to_body(), cmd)?;
+    let (sim, cmd) = scenario.plant_sim(airframe)?;
     Ok((sim, TrimPoint { surfaces: cmd.surfaces, throttle: cmd.throttle }))
-}
-
-fn arr(v: &Vector3<f64>) -> [f64; 3] {
-    [v[0], v[1], v[2]]
 }
 
 /// True when the aircraft has left the envelope a run is scored in (or its state is not finite).
@@ -200,24 +157,49 @@ pub fn out_of_envelope(o: &Observation) -> bool {
         || a.alt_m < 0.0
 }
 
-/// Flies `scenario` on `airframe` with the controller `opts` selects.
-pub fn run(scenario: &Scenario, airframe: &Airframe, opts: &RunOptions) -> Result<RunResult, RunError> {
-    let (mut sim, trim_point) = plant_for(scenario, airframe)?;
+/// The controller `opts` selects for `scenario`, in a vehicle core ready for its first state.
+pub fn core_for(
+    scenario: &Scenario,
+    airframe: &Airframe,
+    opts: &RunOptions,
+    trim_point: TrimPoint,
+) -> Result<VehicleCore, RunError> {
     let mut settings = opts.settings;
     settings.aero_scale = scenario.plant.controller_aero_scale;
-    let mut flier = match opts.baseline {
+    let flier = match opts.baseline {
         Baseline::Pid => Flier::Pid(Box::new(PidController::new(opts.pid, trim_point)?)),
         b => {
             if b == Baseline::ExactModel {
                 settings.aero_scale = 1.0;
             }
-            let mut c = AircraftController::new(settings, airframe, trim_point)?;
-            if b != Baseline::None {
-                c.set_adaptation_frozen(true);
-            }
-            Flier::Cfbs(Box::new(c))
+            Flier::Cfbs(Box::new(AircraftController::new(settings, airframe, trim_point)?))
         }
     };
+    let config = CoreConfig { nominal_dt_s: scenario.plant.sample_time_s, ..CoreConfig::default() };
+    let mut core = VehicleCore::new(flier, trim_point, setpoint_at(scenario, 0), config);
+    if matches!(opts.baseline, Baseline::NoNn | Baseline::ExactModel) {
+        core.set_adaptation_frozen(true);
+    }
+    Ok(core)
+}
+
+/// The scenario's setpoint at sim time `time_usec`.
+pub fn setpoint_at(scenario: &Scenario, time_usec: u64) -> Setpoint {
+    let sp = scenario.setpoint_at(time_usec as f64 / 1e6);
+    Setpoint { alpha_rad: sp.alpha_rad, beta_rad: sp.beta_rad, mu_rad: sp.mu_rad, airspeed_mps: sp.airspeed_mps }
+}
+
+/// Flies `scenario` on `airframe` with the controller `opts` selects.
+///
+/// The controller sits in the daemon's [`VehicleCore`] and sees exactly what it would see over
+/// UDP: each frame's state goes through HIL_STATE_QUATERNION's integer units, its answer through
+/// HIL_ACTUATOR_CONTROLS' normalised floats, and the truth through CFBS_SIM_TRUTH — only the
+/// sockets are missing. A lockstep flight of the daemon therefore gives the same figures.
+pub fn run(scenario: &Scenario, airframe: &Airframe, opts: &RunOptions) -> Result<RunResult, RunError> {
+    let (mut sim, trim_point) = plant_for(scenario, airframe)?;
+    let mut core = core_for(scenario, airframe, opts, trim_point)?;
+    let origin = GeoOrigin::default();
+    let limits = core.flier().surface_limit();
     let dt = scenario.plant.sample_time_s;
     let steps = (scenario.duration_s / dt).round() as u64;
     let mut trace = Trace {
@@ -225,71 +207,26 @@ pub fn run(scenario: &Scenario, airframe: &Airframe, opts: &RunOptions) -> Resul
             Baseline::None => scenario.name.clone(),
             b => format!("{} ({})", scenario.name, b.name()),
         },
-        surface_limit: settings.surface_limit,
+        surface_limit: limits,
         rows: Vec::with_capacity(steps as usize),
     };
     let mut seen = sim.observe();
-    let mut pid_yc = Prefilter::new(opts.pid.prefilter, Vector3::repeat(opts.pid.prefilter_tau))?;
-    pid_yc.reset(&Vector3::new(seen.wind.alpha_rad, seen.wind.beta_rad, seen.wind.mu_rad));
-    let mut u_prev = trim_point.surfaces.to_vector();
     let mut diverged = false;
     let mut flown = 0;
-    for k in 0..steps {
-        let t = k as f64 * dt;
-        let truth = sim.observe();
-        if out_of_envelope(&truth) {
+    for _ in 0..steps {
+        let now = sim.observe();
+        let t_usec = sim_time_usec(now.t_s);
+        let truth = sim_truth(&now, t_usec, &seen, sim_time_usec(seen.t_s), true);
+        if record::diverged(&truth) {
             diverged = true;
             break;
         }
-        let sp = scenario.setpoint_at(t);
-        let sp = Setpoint {
-            alpha_rad: sp.alpha_rad,
-            beta_rad: sp.beta_rad,
-            mu_rad: sp.mu_rad,
-            airspeed_mps: sp.airspeed_mps,
-        };
-        let out = flier.update(&measure(&seen), &sp, dt);
-        let mut row = TraceRow {
-            t_s: t,
-            x1: [truth.wind.alpha_rad, truth.wind.beta_rad, truth.wind.mu_rad],
-            x2: arr(&truth.body.omega_b_radps),
-            surfaces_cmd: arr(&out.surfaces.to_vector()),
-            surfaces: arr(&truth.surfaces.to_vector()),
-            throttle: out.throttle,
-            airspeed_mps: truth.air.vt_mps,
-            saturated: out.saturated.iter().any(|s| *s),
-            ..TraceRow::default()
-        };
-        match &flier {
-            Flier::Cfbs(c) => {
-                let st = c.status();
-                row.command = arr(&st.command);
-                row.yc = arr(&st.yc);
-                row.x2c = arr(&st.core.xc[1]);
-                row.x1_tilde = arr(&st.core.x_tilde[0]);
-                row.delta1_hat = arr(&st.core.delta_hat[0]);
-                row.delta2_hat = arr(&st.core.delta_hat[1]);
-                if let Some(m) = &st.model {
-                    let x2 = seen.body.omega_b_radps;
-                    row.delta1 = arr(&(seen.x1_dot - (m.f1 + m.g1 * x2)));
-                    row.delta2 = arr(&(seen.x2_dot - (m.f2 + m.g2 * u_prev)));
-                }
-            }
-            Flier::Pid(_) => {
-                // The PID prefilters its command with the same filter; replicate it here.
-                let mut r = Vector3::new(sp.alpha_rad, sp.beta_rad, sp.mu_rad);
-                r[2] = pid_yc.yc()[2] + wrap_pi(r[2] - pid_yc.yc()[2]);
-                let yc = if k == 0 { *pid_yc.yc() } else { pid_yc.step(&r, dt).0 };
-                row.command = [sp.alpha_rad, sp.beta_rad, sp.mu_rad];
-                row.yc = arr(&yc);
-                let mut e = Vector3::from(row.x1) - yc;
-                e[2] = wrap_pi(e[2]);
-                row.x1_tilde = arr(&e);
-            }
-        }
-        trace.rows.push(row);
-        u_prev = out.surfaces.to_vector();
-        seen = sim.step(&Command { throttle: out.throttle, surfaces: Surfaces::from_vector(&u_prev) });
+        core.set_setpoint(setpoint_at(scenario, t_usec));
+        let state = hil_state_quaternion(&seen, t_usec, &origin);
+        let (answer, _) = core.on_state(&state, true);
+        trace.rows.push(record::row(&truth, &core));
+        let (surfaces, throttle) = surfaces_from_actuator_controls(&answer, limits).map_err(RunError::Wire)?;
+        seen = sim.step(&Command { throttle, surfaces });
         flown += 1;
     }
     let mut metrics = metrics(&trace);

@@ -24,8 +24,16 @@ pub fn vec3(a: &[f32; 3]) -> Vector3<f64> {
 /// CFBS_SIM_TRUTH from the truth `now` (at sim time `time_usec`) and the observation `sent`
 /// whose state went out in the accompanying HIL_STATE_QUATERNION (at `state_time_usec`; the
 /// same observation as `now` when the simulator does not delay the state). The "now" fields
-/// come from `now`; x1_dot, x2_dot and the disturbance from `sent`.
-pub fn sim_truth(now: &Observation, time_usec: u64, sent: &Observation, state_time_usec: u64) -> CFBS_SIM_TRUTH_DATA {
+/// come from `now`; x1_dot, x2_dot and the disturbance from `sent`. `lockstep`: the simulator
+/// waits for the answer to this state before its next frame (the controller echoes it in
+/// HIL_ACTUATOR_CONTROLS.flags bit 0).
+pub fn sim_truth(
+    now: &Observation,
+    time_usec: u64,
+    sent: &Observation,
+    state_time_usec: u64,
+    lockstep: bool,
+) -> CFBS_SIM_TRUTH_DATA {
     CFBS_SIM_TRUTH_DATA {
         time_usec,
         x1: [now.wind.alpha_rad as f32, now.wind.beta_rad as f32, now.wind.mu_rad as f32],
@@ -38,5 +46,6 @@ pub fn sim_truth(now: &Observation, time_usec: u64, sent: &Observation, state_ti
         x2_dot: f32x3(&sent.x2_dot),
         disturbance_x1: f32x3(&sent.disturbance.x1),
         disturbance_x2: f32x3(&sent.disturbance.x2),
+        lockstep: u8::from(lockstep),
     }
 }

@@ -28,6 +28,10 @@
 
 use std::path::Path;
 
+use crate::airframe::Airframe;
+use crate::sim::{Command, DisturbanceConfig, SimConfig, SimConfigError, Simulator};
+use crate::trim::{trim, Manoeuvre, TrimError, TrimRequest};
+
 use serde::Deserialize;
 use toml::Spanned;
 
@@ -241,7 +245,55 @@ impl Ctx<'_> {
     }
 }
 
+/// Why a scenario's plant could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum PlantError {
+    /// The initial trim failed.
+    #[error("initial condition: {0}")]
+    Trim(#[from] TrimError),
+    /// A simulator setting was refused.
+    #[error(transparent)]
+    Sim(#[from] SimConfigError),
+}
+
 impl Scenario {
+    /// The simulator for this scenario's plant at its initial condition, and the trim command
+    /// it starts on (a level trim at the initial speed and altitude, xcg 0.35, then α, β and
+    /// the body rates of the initial condition, θ = α, φ = 0).
+    pub fn plant_sim(&self, airframe: &Airframe) -> Result<(Simulator, Command), PlantError> {
+        let ic = &self.initial;
+        let t = trim(
+            airframe,
+            &TrimRequest {
+                speed_mps: ic.speed_mps,
+                altitude_m: ic.altitude_m,
+                xcg_chord: 0.35,
+                manoeuvre: Manoeuvre::Level,
+            },
+        )?;
+        let mut book = t.book_state();
+        book.alpha_rad = ic.alpha_rad;
+        book.beta_rad = ic.beta_rad;
+        book.theta_rad = ic.alpha_rad;
+        book.phi_rad = 0.0;
+        book.p_radps = ic.omega_b_radps[0];
+        book.q_radps = ic.omega_b_radps[1];
+        book.r_radps = ic.omega_b_radps[2];
+        let p = &self.plant;
+        let mut config = SimConfig {
+            frame_s: p.sample_time_s,
+            state_delay_s: p.state_delay_s,
+            disturbance: DisturbanceConfig { enabled: p.disturbance, ..DisturbanceConfig::default() },
+            ..SimConfig::default()
+        };
+        if !p.actuator_lag {
+            config.actuators.lag_bandwidth_radps = None;
+        }
+        let cmd = t.command();
+        let sim = Simulator::new(airframe.clone(), config, book.to_body(), cmd)?;
+        Ok((sim, cmd))
+    }
+
     /// Parses and validates scenario text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ScenarioError> {
         let ctx = Ctx { path: origin, text };

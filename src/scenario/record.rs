@@ -1,0 +1,69 @@
+//! One trace row per control step, made from what crosses the wire: the simulator's truth
+//! message (CFBS_SIM_TRUTH) and the vehicle core that answered the state. The in-process runner
+//! and the daemon's flights (`cfbs demo`) both record through [`row`], so their metrics agree
+//! to the last bit when their inputs do.
+
+use nalgebra::Vector3;
+use sim_bridge::wire::dialect::CFBS_SIM_TRUTH_DATA;
+use sim_bridge::wire::vec3;
+
+use super::trace::TraceRow;
+use crate::control::wrap_pi;
+use crate::daemon::vehicle::{Flier, VehicleCore};
+
+fn arr(v: &Vector3<f64>) -> [f64; 3] {
+    [v[0], v[1], v[2]]
+}
+
+/// True when the truth says the aircraft left the envelope a run is scored in (|α| > 45°,
+/// |β| > 30°, V < 60 m/s) or is not finite.
+pub fn diverged(truth: &CFBS_SIM_TRUTH_DATA) -> bool {
+    let finite = truth.x1.iter().chain(truth.x2.iter()).all(|v| v.is_finite()) && truth.airspeed.is_finite();
+    !finite
+        || f64::from(truth.x1[0]).abs() > 45f64.to_radians()
+        || f64::from(truth.x1[1]).abs() > 30f64.to_radians()
+        || f64::from(truth.airspeed) < 60.0
+}
+
+/// The row of the step `core` just ran, against the simulator truth `truth` of the same frame
+/// (t = `truth.time_usec`).
+pub fn row(truth: &CFBS_SIM_TRUTH_DATA, core: &VehicleCore) -> TraceRow {
+    let out = core.last_output();
+    let mut row = TraceRow {
+        t_s: truth.time_usec as f64 / 1e6,
+        x1: truth.x1.map(f64::from),
+        x2: truth.x2.map(f64::from),
+        surfaces_cmd: arr(&out.surfaces.to_vector()),
+        surfaces: truth.surfaces.map(f64::from),
+        throttle: out.throttle,
+        airspeed_mps: f64::from(truth.airspeed),
+        saturated: out.saturated.iter().any(|s| *s),
+        ..TraceRow::default()
+    };
+    match core.flier() {
+        Flier::Cfbs(c) => {
+            let st = c.status();
+            row.command = arr(&st.command);
+            row.yc = arr(&st.yc);
+            row.x2c = arr(&st.core.xc[1]);
+            row.x1_tilde = arr(&st.core.x_tilde[0]);
+            row.delta1_hat = arr(&st.core.delta_hat[0]);
+            row.delta2_hat = arr(&st.core.delta_hat[1]);
+            if let Some(m) = &st.model {
+                let x2 = st.x2;
+                row.delta1 = arr(&(vec3(&truth.x1_dot) - (m.f1 + m.g1 * x2)));
+                row.delta2 = arr(&(vec3(&truth.x2_dot) - (m.f2 + m.g2 * core.previous_applied_surfaces())));
+            }
+        }
+        Flier::Pid(c) => {
+            let st = c.status();
+            row.command = arr(&st.command);
+            row.yc = arr(&st.yc);
+            row.x2c = arr(&st.rate_sp);
+            let mut e = Vector3::from(row.x1) - st.yc;
+            e[2] = wrap_pi(e[2]);
+            row.x1_tilde = arr(&e);
+        }
+    }
+    row
+}

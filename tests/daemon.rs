@@ -1,0 +1,221 @@
+//! The daemon flying sim-bridge over real UDP on 127.0.0.1 (port 0): lockstep parity with the
+//! in-process runner, real-time pacing, a simulator killed and restarted mid-flight, the
+//! `cfbs run` binary under SIGTERM, and the tlog read back by pymavlink's mavlogdump.py.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use cfbs::daemon::vehicle::VehicleCore;
+use cfbs::daemon::{run_vehicle_link, LinkConfig, NoObserver};
+use cfbs::link::TlogWriter;
+use cfbs::scenario::demo;
+use cfbs::scenario::runner::{self, Baseline, Metrics, RunOptions};
+use cfbs::scenario::Scenario;
+use sim_bridge::airframe::Airframe;
+use sim_bridge::hil::{self, HilConfig, Pacing};
+use sim_bridge::sim::Command as SimCommand;
+use tokio::net::UdpSocket;
+use tokio::sync::Notify;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn paper() -> Scenario {
+    Scenario::load(&root().join("params/scenarios/paper.toml")).expect("paper scenario")
+}
+
+fn defaults() -> RunOptions {
+    RunOptions { settings: Default::default(), pid: Default::default(), baseline: Baseline::None }
+}
+
+/// The venv's python (made by ./scripts/test.sh, which exports CFBS_PYTHON).
+fn python() -> PathBuf {
+    let p = std::env::var_os("CFBS_PYTHON").map_or_else(|| root().join(".venv/bin/python"), PathBuf::from);
+    assert!(p.exists(), "{} missing: run the tests with ./scripts/test.sh, which creates the venv", p.display());
+    p
+}
+
+fn assert_same(a: &Metrics, b: &Metrics) {
+    let pairs = [
+        (a.rms_deg.alpha, b.rms_deg.alpha),
+        (a.rms_deg.beta, b.rms_deg.beta),
+        (a.rms_deg.mu, b.rms_deg.mu),
+        (a.max_abs_deg.alpha, b.max_abs_deg.alpha),
+        (a.max_abs_deg.beta, b.max_abs_deg.beta),
+        (a.max_abs_deg.mu, b.max_abs_deg.mu),
+        (a.saturation_fraction, b.saturation_fraction),
+        (a.delta1_nrmse, b.delta1_nrmse),
+        (a.delta1_nrmse_channels.alpha, b.delta1_nrmse_channels.alpha),
+        (a.delta1_nrmse_channels.beta, b.delta1_nrmse_channels.beta),
+        (a.delta1_nrmse_channels.mu, b.delta1_nrmse_channels.mu),
+    ];
+    for (i, (x, y)) in pairs.iter().enumerate() {
+        assert!((x - y).abs() <= 1e-6 * x.abs().max(y.abs()), "figure {i}: {x} vs {y}\n{a:?}\n{b:?}");
+    }
+    assert_eq!(a.diverged, b.diverged);
+}
+
+/// Message counts of a tlog, by type, as pymavlink's mavlogdump.py reads it.
+fn mavlogdump_counts(tlog: &Path, types: &[&str]) -> Vec<usize> {
+    let py = python();
+    let script = py.parent().expect("venv bin").join("mavlogdump.py");
+    let out = Command::new(&py)
+        .arg(&script)
+        .arg("--types")
+        .arg(types.join(","))
+        .arg(tlog)
+        .env("MAVLINK20", "1")
+        .output()
+        .expect("run mavlogdump.py");
+    assert!(out.status.success(), "mavlogdump.py failed: {}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    types.iter().map(|t| text.lines().filter(|l| l.contains(&format!(" {t} {{"))).count()).collect()
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn a_lockstep_udp_flight_equals_the_in_process_run_and_its_tlog_reads_back() {
+    let scenario = paper();
+    let airframe = Airframe::f16();
+    let in_process = runner::run(&scenario, &airframe, &defaults()).expect("in-process run");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let tlog_path = dir.path().join("flight.tlog");
+    let mut tlog = TlogWriter::create(&tlog_path).expect("tlog");
+    let mut last = 0;
+    let udp = demo::fly(&scenario, &airframe, &defaults(), false, Some(&mut tlog), &mut |k, _| last = k)
+        .await
+        .expect("udp flight");
+    assert_eq!(udp.frames, 4000);
+    assert_eq!(last, 4000);
+    assert_eq!(udp.trace.rows.len(), in_process.trace.rows.len());
+    assert_same(&udp.metrics, &in_process.metrics);
+    assert!(!udp.metrics.diverged);
+    assert_eq!(udp.link.core.time_resets, 0);
+    assert_eq!(udp.sim.resends, 0, "{:?}", udp.sim);
+
+    // Every packet in and out: per frame one state, one sensor, one truth in, one answer out,
+    // plus a heartbeat per wall second.
+    let [states, sensors, answers, heartbeats] =
+        mavlogdump_counts(&tlog_path, &["HIL_STATE_QUATERNION", "HIL_SENSOR", "HIL_ACTUATOR_CONTROLS", "HEARTBEAT"])
+            .try_into()
+            .expect("four counts");
+    assert_eq!((states, sensors, answers), (4000, 4000, 4000));
+    assert!(heartbeats >= 1);
+    assert_eq!(udp.link.tlog_records, 4 * 4000 + heartbeats as u64);
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn a_real_time_flight_holds_its_frame_rate() {
+    let mut scenario = paper();
+    scenario.duration_s = 3.0;
+    let airframe = Airframe::f16();
+    let r = demo::fly(&scenario, &airframe, &defaults(), true, None, &mut |_, _| {}).await.expect("flight");
+    assert_eq!(r.frames, 600);
+    // 600 frames at 200 Hz on absolute deadlines: 3 s of wall time.
+    assert!((r.wall_s - 3.0).abs() < 0.15, "wall {} s", r.wall_s);
+    assert!(r.sim.lateness_us_p50 < 1000.0, "{:?}", r.sim);
+    // The daemon answered nearly every frame in time (the host may steal a core now and then).
+    assert!(r.link.answers >= 590, "{:?}", r.link);
+    assert!(r.sim.trim_fallbacks == 0, "{:?}", r.sim);
+    assert!(!r.metrics.diverged);
+    assert!(r.metrics.rms_deg.alpha < 1.0, "{:?}", r.metrics);
+}
+
+/// A daemon on its own socket; returns its address, and its stats when `stop` is notified.
+async fn serve(socket: &UdpSocket, core: &mut VehicleCore, stop: &Notify) -> cfbs::daemon::LinkStats {
+    run_vehicle_link(
+        socket,
+        core,
+        &LinkConfig { program: Some(paper()), ..LinkConfig::default() },
+        None,
+        &mut NoObserver,
+        stop.notified(),
+    )
+    .await
+    .expect("vehicle link")
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn a_simulator_killed_and_restarted_mid_flight_is_survived() {
+    let scenario = paper();
+    let airframe = Airframe::f16();
+    let (_, trim_point) = runner::plant_for(&scenario, &airframe).expect("plant");
+    let mut core = runner::core_for(&scenario, &airframe, &defaults(), trim_point).expect("core");
+    let socket = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+    let addr = socket.local_addr().expect("addr");
+    let stop = Notify::new();
+    let sims = async {
+        let mut flights = Vec::new();
+        // Flight 0 is killed after 300 frames (its future dropped mid-flight, its socket closed)
+        // and the next starts 300 ms later: the link is lost, then back. Flight 1 is killed the
+        // same way, flight 2 starts 20 ms later from t = 0 again: time jumps backwards.
+        for (i, frames, pause_ms) in [(0, None, 300), (1, None, 20), (2, Some(800), 0)] {
+            let (mut sim, trim) = scenario.plant_sim(&airframe).expect("sim");
+            let sock = UdpSocket::bind("127.0.0.1:0").await.expect("bind sim");
+            let config = HilConfig { frames, ..HilConfig::for_sim(addr, Pacing::Lockstep, &sim) };
+            let kill = Notify::new();
+            let mut on_frame = |k: u64, _t: f64| {
+                if i < 2 && k == 300 {
+                    kill.notify_one();
+                }
+            };
+            let r = hil::run(&sock, &mut sim, trim, &config, kill.notified(), &mut on_frame).await.expect("sim");
+            drop(sock);
+            flights.push((r, sim.observe()));
+            tokio::time::sleep(Duration::from_millis(pause_ms)).await;
+        }
+        stop.notify_one();
+        flights
+    };
+    let (flights, stats) = tokio::join!(sims, serve(&socket, &mut core, &stop));
+    assert_eq!((flights[0].0.frames, flights[1].0.frames, flights[2].0.frames), (300, 300, 800));
+    assert_eq!(stats.link_losses, 1, "{stats:?}");
+    assert_eq!(stats.core.time_resets, 1, "{stats:?}");
+    // Each kill may land with one more state in flight.
+    assert!((1400..=1402).contains(&stats.answers), "{stats:?}");
+    assert_eq!(stats.core.bad_states, 0, "{stats:?}");
+    // The last flight still flies the paper's program: at 4 s, α on its 3° command and μ well
+    // on its way to 20° (commanded from 2 s).
+    let w = flights[2].1.wind;
+    assert!((w.alpha_rad.to_degrees() - 3.0).abs() < 1.0, "α {}°", w.alpha_rad.to_degrees());
+    assert!(w.mu_rad.to_degrees() > 10.0, "μ {}°", w.mu_rad.to_degrees());
+    // The pause after the reset (1 s) is over.
+    assert!(!core.adaptation_paused());
+}
+
+#[test]
+fn cfbs_run_answers_states_and_exits_cleanly_on_sigterm_with_its_tlog() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let tlog = dir.path().join("run.tlog");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_cfbs"))
+        .args(["run", "--vehicle", "127.0.0.1:0", "--tlog"])
+        .arg(&tlog)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn cfbs run");
+    let mut lines = BufReader::new(child.stdout.take().expect("stdout")).lines();
+    let first = lines.next().expect("a first line").expect("utf-8");
+    let addr: std::net::SocketAddr =
+        first.rsplit(' ').next().expect("address").parse().unwrap_or_else(|e| panic!("{first:?}: {e}"));
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
+    let stats = rt.block_on(async {
+        let scenario = paper();
+        let (mut sim, trim): (_, SimCommand) = scenario.plant_sim(&Airframe::f16()).expect("sim");
+        let sock = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+        let config = HilConfig { frames: Some(200), ..HilConfig::for_sim(addr, Pacing::Lockstep, &sim) };
+        hil::run(&sock, &mut sim, trim, &config, std::future::pending(), &mut |_, _| {}).await.expect("flight")
+    });
+    assert_eq!(stats.frames, 200);
+    let status = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().expect("kill");
+    assert!(status.success());
+    let exit = child.wait().expect("wait");
+    assert!(exit.success(), "exit {exit:?}");
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    assert!(rest.iter().any(|l| l.contains("200 states answered")), "{rest:?}");
+    let [states, answers] =
+        mavlogdump_counts(&tlog, &["HIL_STATE_QUATERNION", "HIL_ACTUATOR_CONTROLS"]).try_into().expect("two counts");
+    assert_eq!((states, answers), (200, 200));
+}
