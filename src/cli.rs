@@ -8,8 +8,9 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use clap::{Parser, Subcommand, ValueEnum};
 
 use crate::control::aircraft::AircraftSettings;
-use crate::daemon::{run_vehicle_link, LinkConfig, LinkError, NoObserver};
-use crate::link::{TlogError, TlogWriter};
+use crate::daemon::gcs::{Gcs, GcsConfig};
+use crate::daemon::{run_daemon, GroundStations, LinkConfig, LinkError, NoObserver};
+use crate::link::{signing, EndpointSpec, GcsLink, TlogError, TlogWriter};
 use crate::params::{self, ParamError};
 use crate::scenario::demo::{self, DemoError};
 use crate::scenario::report::{self, ReportError};
@@ -50,6 +51,18 @@ pub enum Cmd {
         /// Override one parameter (repeatable).
         #[arg(long = "set", value_name = "NAME=VALUE")]
         set: Vec<String>,
+        /// Ground-station endpoint, repeatable: udpout:<host:port> (we send there) or
+        /// udpin:<addr:port> (we listen; every sender becomes a peer).
+        /// Default: udpout:127.0.0.1:14550 and udpin:0.0.0.0:14551.
+        #[arg(long = "gcs", value_name = "ENDPOINT")]
+        gcs: Vec<EndpointSpec>,
+        /// MAVLink 2 signing key file (64 hex digits, or a passphrase hashed with SHA-256):
+        /// outgoing frames are signed; unsigned parameter writes, setpoints and commands refused.
+        #[arg(long)]
+        signing_key: Option<PathBuf>,
+        /// With signing on, still answer unsigned reads (parameter lists and reads).
+        #[arg(long)]
+        allow_unsigned_reads: bool,
     },
     /// Fly a scenario with the daemon and sim-bridge in one process over loopback UDP.
     Demo {
@@ -191,6 +204,8 @@ pub enum CliError {
     Link(#[from] LinkError),
     #[error(transparent)]
     Tlog(#[from] TlogError),
+    #[error(transparent)]
+    SigningKey(#[from] signing::SigningKeyError),
     #[error("cannot encode JSON: {0}")]
     Json(#[from] serde_json::Error),
 }
@@ -238,10 +253,17 @@ fn summary_line(name: &str, m: &Metrics) -> String {
 /// Runs one command, writing its output to `out`.
 pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
     match cli.command {
-        Cmd::Run { params, vehicle, tlog, scenario, set } => {
+        Cmd::Run { params, vehicle, tlog, scenario, set, gcs, signing_key, allow_unsigned_reads } => {
             let settings = settings_from(&params, &set)?;
             let scenario = scenario.as_deref().map(Scenario::load).transpose()?;
-            cmd_run(settings, vehicle, tlog.as_deref(), scenario, out)?;
+            let key = signing_key.as_deref().map(signing::load_key).transpose()?;
+            let gcs = if gcs.is_empty() {
+                [EndpointSpec::DEFAULT_OUT, EndpointSpec::DEFAULT_IN].iter().filter_map(|s| s.parse().ok()).collect()
+            } else {
+                gcs
+            };
+            let run = RunArgs { settings, params_file: params, vehicle, gcs, key, allow_unsigned_reads };
+            cmd_run(run, tlog.as_deref(), scenario, out)?;
         }
         Cmd::Demo { scenario, params, set, realtime, json, out: dir } => {
             let scenario = match &scenario {
@@ -371,9 +393,18 @@ async fn shutdown_signal() {
     let _ = tokio::signal::ctrl_c().await;
 }
 
-fn cmd_run(
+/// What `cfbs run` was given.
+struct RunArgs {
     settings: AircraftSettings,
+    params_file: Option<PathBuf>,
     vehicle: SocketAddr,
+    gcs: Vec<EndpointSpec>,
+    key: Option<[u8; 32]>,
+    allow_unsigned_reads: bool,
+}
+
+fn cmd_run(
+    args: RunArgs,
     tlog: Option<&Path>,
     scenario: Option<Scenario>,
     out: &mut impl Write,
@@ -385,23 +416,46 @@ fn cmd_run(
         None => Scenario::parse(PAPER_SCENARIO, "params/scenarios/paper.toml (bundled)")?,
     };
     let (_, trim_point) = runner::plant_for(&plan, &airframe)?;
-    let opts = RunOptions { settings, pid: Default::default(), baseline: Baseline::None };
+    let opts = RunOptions { settings: args.settings, pid: Default::default(), baseline: Baseline::None };
     let mut core = runner::core_for(&plan, &airframe, &opts, trim_point)?;
     let mut tlog = tlog.map(TlogWriter::create).transpose()?;
     let config = LinkConfig { program: scenario, ..LinkConfig::default() };
     let rt = runtime()?;
     let stats = rt.block_on(async {
-        let socket = tokio::net::UdpSocket::bind(vehicle).await?;
+        let socket = tokio::net::UdpSocket::bind(args.vehicle).await?;
         writeln!(out, "cfbs: vehicle link on {}", socket.local_addr()?)?;
+        let now = std::time::Instant::now();
+        let mut link = GcsLink::bind(&args.gcs, now).await?;
+        for (spec, addr) in link.local_addrs() {
+            writeln!(out, "cfbs: ground station {spec} on {}", addr?)?;
+        }
         out.flush()?;
+        let mut service = Gcs::new(
+            GcsConfig {
+                params_file: args.params_file.clone(),
+                signing: args.key.is_some(),
+                allow_unsigned_reads: args.allow_unsigned_reads || args.key.is_none(),
+                ..GcsConfig::default()
+            },
+            now,
+        );
+        let gcs =
+            GroundStations { link: &mut link, service: &mut service, signing: args.key.map(signing::signing_data) };
         let stats =
-            run_vehicle_link(&socket, &mut core, &config, tlog.as_mut(), &mut NoObserver, shutdown_signal()).await?;
-        Ok::<_, CliError>(stats)
+            run_daemon(&socket, Some(gcs), &mut core, &config, tlog.as_mut(), &mut NoObserver, shutdown_signal())
+                .await?;
+        Ok::<_, CliError>((stats, *service.stats()))
     })?;
+    let (stats, gcs) = stats;
     writeln!(
         out,
         "cfbs: {} states answered, {} time resets, {} bad states, {} link losses; answer latency p50 {:.0} µs p99 {:.0} µs",
         stats.answers, stats.core.time_resets, stats.core.bad_states, stats.link_losses, stats.latency_us_p50, stats.latency_us_p99
+    )?;
+    writeln!(
+        out,
+        "cfbs: ground stations: {} messages, {} parameter writes ({} refused), {} setpoints, {} commands, {} unsigned refused",
+        gcs.messages, gcs.param_writes, gcs.param_refused, gcs.setpoints, gcs.commands, gcs.unsigned_refused
     )?;
     if let Some(t) = &tlog {
         writeln!(out, "tlog {} ({} records)", t.path().display(), t.records())?;

@@ -98,7 +98,7 @@ pub enum Cmd {
         /// until Ctrl-C / SIGTERM.
         #[arg(long)]
         seconds: Option<f64>,
-        /// Local address to send from (default 0.0.0.0:0, or [::]:0 for an IPv6 target).
+        /// Local address to send from (default 0.0.0.0:0; port 0 of the IPv6 any address for an IPv6 target).
         #[arg(long)]
         bind: Option<String>,
         /// Trim fallback after this long without a valid command (real time), ms.

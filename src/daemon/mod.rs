@@ -1,27 +1,36 @@
 //! The daemon: tokio tasks around the pure controller.
 //!
 //! - [`vehicle`]: the vehicle loop's core (state in, actuator controls out), no I/O, no clock.
-//! - [`run_vehicle_link`]: the vehicle link on a UDP socket. This is the hot path: one task,
-//!   no channel hop, no allocation per datagram — receive, decode, step, answer, then log.
+//! - [`gcs`]: the ground-station protocol (heartbeat, telemetry, parameters, commands), sans-I/O.
+//! - [`run_daemon`]: the vehicle link on a UDP socket and the ground stations on theirs, in one
+//!   task. The vehicle link is the hot path: no channel hop, no allocation per datagram —
+//!   receive, decode, step, answer, then log. [`run_vehicle_link`] is the same without
+//!   ground stations.
 //!
 //! Per datagram, in order: decode every frame (HIL_STATE_QUATERNION, and the simulator's
 //! CFBS_SIM_TRUTH when present); if it held a state, take the setpoint (the scenario's at the
 //! state's sim time, when flying one), run [`VehicleCore::on_state`], send the answer to the
 //! sender; only then record the latency, write both packets to the tlog and tell the observer.
 
+pub mod gcs;
 pub mod vehicle;
 
 use std::future::Future;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use sim_bridge::scenario::Scenario;
-use sim_bridge::wire::dialect::{MavHeader, MavMessage, CFBS_SIM_TRUTH_DATA, HIL_STATE_QUATERNION_DATA};
-use sim_bridge::wire::{decode_frames, encode, CodecStats, Frame, MAX_FRAME_LEN};
+use std::net::SocketAddr;
+
+use sim_bridge::wire::dialect::{MavHeader, MavMessage, MavSeverity, CFBS_SIM_TRUTH_DATA, HIL_STATE_QUATERNION_DATA};
+use sim_bridge::wire::{
+    decode_frames, encode, encode_signed, signature_valid, CodecStats, Frame, SigningData, MAX_FRAME_LEN,
+};
 use tokio::net::UdpSocket;
 use tracing::{info, warn};
 
-use crate::link::TlogWriter;
+use crate::link::{GcsLink, TlogWriter};
 use crate::scenario::runner::setpoint_at;
+use gcs::{Gcs, Outgoing};
 use vehicle::{CoreStats, Event, VehicleCore};
 
 /// Settings of the vehicle link.
@@ -162,9 +171,53 @@ fn unix_us() -> u64 {
 /// Serves the vehicle link on `socket` until `shutdown` resolves: every HIL_STATE_QUATERNION
 /// is answered with HIL_ACTUATOR_CONTROLS to its sender (see the module docs). Bad datagrams
 /// and socket errors are counted and skipped; the loop only ends on `shutdown`, after which
-/// the tlog is flushed and synced.
+/// the tlog is flushed and synced. No ground stations: see [`run_daemon`].
 pub async fn run_vehicle_link(
     socket: &UdpSocket,
+    core: &mut VehicleCore,
+    config: &LinkConfig,
+    tlog: Option<&mut TlogWriter>,
+    observer: &mut dyn StepObserver,
+    shutdown: impl Future<Output = ()>,
+) -> Result<LinkStats, LinkError> {
+    run_daemon(socket, None, core, config, tlog, observer, shutdown).await
+}
+
+/// The ground-station side given to [`run_daemon`]: the sockets, the protocol service and the
+/// signing state (with a key, outgoing frames are signed and incoming signatures checked).
+pub struct GroundStations<'a> {
+    /// The endpoints and their peers.
+    pub link: &'a mut GcsLink,
+    /// The protocol service.
+    pub service: &'a mut Gcs,
+    /// MAVLink 2 signing, if a key is configured.
+    pub signing: Option<SigningData>,
+}
+
+impl std::fmt::Debug for GroundStations<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GroundStations")
+            .field("link", &self.link)
+            .field("service", &self.service)
+            .field("signing", &self.signing.is_some())
+            .finish()
+    }
+}
+
+enum Wake {
+    Shutdown,
+    Vehicle(std::io::Result<(usize, SocketAddr)>),
+    Gcs(usize, std::io::Result<(usize, SocketAddr)>),
+    LinkTimeout,
+    Telemetry,
+}
+
+/// [`run_vehicle_link`] plus ground stations, in one task: the vehicle link stays the hot path
+/// (a state is answered as soon as it is read); ground-station messages, telemetry and
+/// STATUSTEXT are handled between states.
+pub async fn run_daemon(
+    socket: &UdpSocket,
+    mut gcs: Option<GroundStations<'_>>,
     core: &mut VehicleCore,
     config: &LinkConfig,
     mut tlog: Option<&mut TlogWriter>,
@@ -174,30 +227,75 @@ pub async fn run_vehicle_link(
     let mut stats = LinkStats::default();
     let mut latency = LatencyHistogram::new();
     let mut rx = [0u8; 2048];
+    let mut gcs_rx = [0u8; 2048];
     let mut tx = [0u8; MAX_FRAME_LEN];
     let mut sequence: u8 = 0;
+    let mut gcs_sequence: u8 = 0;
     let mut last_state: Option<Instant> = None;
     let mut link_alive = false;
     let mut was_clamped = false;
     let mut tlog_failed = false;
     tokio::pin!(shutdown);
     loop {
-        let deadline = last_state.map_or_else(Instant::now, |t| t + config.link_timeout);
-        let received = tokio::select! {
+        let link_deadline = last_state.map_or_else(Instant::now, |t| t + config.link_timeout);
+        let telemetry_due = gcs.as_ref().and_then(|g| g.service.next_due());
+        let gcs_link = gcs.as_ref().map(|g| &*g.link);
+        let wake = tokio::select! {
             biased;
-            () = &mut shutdown => break,
-            r = socket.recv_from(&mut rx) => r,
-            () = tokio::time::sleep_until(deadline.into()), if link_alive => {
+            () = &mut shutdown => Wake::Shutdown,
+            r = socket.recv_from(&mut rx) => Wake::Vehicle(r),
+            (i, r) = async {
+                match gcs_link {
+                    Some(l) => l.recv(&mut gcs_rx).await,
+                    None => std::future::pending().await,
+                }
+            } => Wake::Gcs(i, r),
+            () = tokio::time::sleep_until(link_deadline.into()), if link_alive => Wake::LinkTimeout,
+            () = async {
+                match telemetry_due {
+                    Some(t) => tokio::time::sleep_until(t.into()).await,
+                    None => std::future::pending().await,
+                }
+            } => Wake::Telemetry,
+        };
+        let (len, from) = match wake {
+            Wake::Shutdown => break,
+            Wake::LinkTimeout => {
                 link_alive = false;
                 stats.link_losses += 1;
                 core.link_lost();
-                warn!("vehicle link lost: no state for {} ms", config.link_timeout.as_millis());
+                let text = format!("vehicle link lost: no state for {} ms", config.link_timeout.as_millis());
+                warn!("{text}");
+                if let Some(g) = gcs.as_mut() {
+                    g.service.set_link_alive(false);
+                    g.service.statustext(MavSeverity::MAV_SEVERITY_CRITICAL, &text);
+                    flush_gcs(g, &mut gcs_sequence, tlog.as_deref_mut(), &mut tlog_failed).await;
+                }
                 continue;
             }
-        };
-        let (len, from) = match received {
-            Ok(r) => r,
-            Err(e) => {
+            Wake::Telemetry => {
+                if let Some(g) = gcs.as_mut() {
+                    let now = Instant::now();
+                    g.link.expire(now);
+                    g.service.due(now, core);
+                    flush_gcs(g, &mut gcs_sequence, tlog.as_deref_mut(), &mut tlog_failed).await;
+                }
+                continue;
+            }
+            Wake::Gcs(i, r) => {
+                match r {
+                    Ok((n, from)) => {
+                        if let Some(g) = gcs.as_mut() {
+                            handle_gcs(g, i, &gcs_rx[..n], from, core, tlog.as_deref_mut(), &mut tlog_failed);
+                            flush_gcs(g, &mut gcs_sequence, tlog.as_deref_mut(), &mut tlog_failed).await;
+                        }
+                    }
+                    Err(_) => stats.socket_errors += 1,
+                }
+                continue;
+            }
+            Wake::Vehicle(Ok(r)) => r,
+            Wake::Vehicle(Err(e)) => {
                 // ICMP port-unreachable from a simulator that went away shows up here on Linux.
                 stats.socket_errors += 1;
                 if stats.socket_errors == 1 || stats.socket_errors % 1000 == 0 {
@@ -232,12 +330,13 @@ pub async fn run_vehicle_link(
             continue;
         };
         stats.states += 1;
+        let mut news: Option<String> = None;
         if !link_alive {
-            if last_state.is_some() {
-                info!("vehicle link back from {from}");
+            news = Some(if last_state.is_some() {
+                format!("vehicle link back from {from}")
             } else {
-                info!("vehicle link up from {from}");
-            }
+                format!("vehicle link up from {from}")
+            });
             link_alive = true;
         }
         last_state = Some(arrived);
@@ -259,26 +358,46 @@ pub async fn run_vehicle_link(
         }
         latency.record(arrived.elapsed());
 
+        // Everything below runs after the answer left.
+        let mut warning: Option<(MavSeverity, String)> = None;
         match event {
             Event::Stepped | Event::Repeated => {}
             Event::TimeReset { dt_s } => {
-                warn!("vehicle time jumped by {dt_s:.6} s at {} µs: filters reset, adaptation paused", state.time_usec)
+                let text = format!("vehicle time jumped {dt_s:.3} s: filters reset, adaptation paused");
+                warn!("{text} (at {} µs)", state.time_usec);
+                warning = Some((MavSeverity::MAV_SEVERITY_WARNING, text));
             }
             Event::BadState(e) => {
                 let n = core.stats().bad_states;
                 if n == 1 || n % 100 == 0 {
                     warn!("vehicle state refused ({n} so far), trim sent: {e}");
+                    warning = Some((MavSeverity::MAV_SEVERITY_ERROR, format!("bad vehicle state ({n}): trim sent")));
                 }
             }
         }
         let clamped = core.clamped();
         if clamped && !was_clamped {
             warn!("setpoint outside the envelope: clamped");
+            warning = Some((MavSeverity::MAV_SEVERITY_WARNING, "setpoint outside the envelope: clamped".into()));
         }
         was_clamped = clamped;
         if let Some(t) = tlog.as_deref_mut() {
             log_frames(t, wall_us, datagram, &mut tlog_failed);
             record(t, unix_us(), &tx[..n], &mut tlog_failed);
+        }
+        if let Some(text) = &news {
+            info!("{text}");
+        }
+        if let Some(g) = gcs.as_mut() {
+            if news.is_some() {
+                g.service.set_link_alive(true);
+            }
+            if let Some((sev, text)) = &warning {
+                g.service.statustext(*sev, text);
+            }
+            if news.is_some() || warning.is_some() {
+                flush_gcs(g, &mut gcs_sequence, tlog.as_deref_mut(), &mut tlog_failed).await;
+            }
         }
         observer.on_step(truth.as_ref(), core);
     }
@@ -291,6 +410,82 @@ pub async fn run_vehicle_link(
         stats.tlog_records = t.records();
     }
     Ok(stats)
+}
+
+/// Handles one datagram from a ground station: every frame is logged; signed frames are
+/// checked when signing is on; messages go to the service.
+fn handle_gcs(
+    g: &mut GroundStations<'_>,
+    socket: usize,
+    datagram: &[u8],
+    from: SocketAddr,
+    core: &mut VehicleCore,
+    mut tlog: Option<&mut TlogWriter>,
+    tlog_failed: &mut bool,
+) {
+    let now = Instant::now();
+    g.link.seen(socket, from, now);
+    let wall_us = unix_us();
+    let mut codec = CodecStats::default();
+    let service = &mut *g.service;
+    let signing = g.signing.as_ref();
+    decode_frames(
+        datagram,
+        &mut |f| {
+            let raw = match &f {
+                Frame::Message { raw, .. }
+                | Frame::UnsupportedCommand { raw, .. }
+                | Frame::Unknown { raw, .. }
+                | Frame::Invalid { raw, .. } => *raw,
+            };
+            if let Some(t) = tlog.as_deref_mut() {
+                record(t, wall_us, raw, tlog_failed);
+            }
+            let signed = signing.is_some_and(|s| signature_valid(raw, s));
+            match f {
+                Frame::Message { header, msg, .. } => service.handle(now, &header, &msg, signed, core),
+                Frame::UnsupportedCommand { header, command, target_system, target_component, .. } => {
+                    service.unsupported_command(command, target_system, target_component, &header, signed)
+                }
+                Frame::Unknown { .. } | Frame::Invalid { .. } => {}
+            }
+        },
+        &mut codec,
+    );
+}
+
+/// Sends everything the service queued to every ground station (signed if signing is on).
+async fn flush_gcs(
+    g: &mut GroundStations<'_>,
+    sequence: &mut u8,
+    mut tlog: Option<&mut TlogWriter>,
+    tlog_failed: &mut bool,
+) {
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    let (system_id, component_id) = g.service.identity();
+    let queued: Vec<Outgoing> = g.service.drain().collect();
+    for out in queued {
+        let header = MavHeader { system_id: u32::from(system_id), component_id, sequence: *sequence };
+        *sequence = sequence.wrapping_add(1);
+        let n = match &out {
+            Outgoing::Msg(m) => match &g.signing {
+                Some(s) => encode_signed(&header, m, s, &mut buf),
+                None => encode(&header, m, &mut buf),
+            },
+            Outgoing::UnsupportedAck { command, target_system, target_component } => gcs::unsupported_ack_frame(
+                &header,
+                *command,
+                *target_system,
+                *target_component,
+                g.signing.as_ref(),
+                &mut buf,
+            ),
+        };
+        g.link.broadcast(&buf[..n]).await;
+        if let Some(t) = tlog.as_deref_mut() {
+            record(t, unix_us(), &buf[..n], tlog_failed);
+        }
+    }
 }
 
 fn record(t: &mut TlogWriter, unix_us: u64, packet: &[u8], failed: &mut bool) {

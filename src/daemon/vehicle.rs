@@ -197,6 +197,8 @@ pub struct VehicleCore {
     last_answer: Option<HIL_ACTUATOR_CONTROLS_DATA>,
     last_output: AircraftOutput,
     last_measurement: Option<Measurement>,
+    last_state: Option<HIL_STATE_QUATERNION_DATA>,
+    engaged: bool,
     applied: Vector3<f64>,
     applied_prev: Vector3<f64>,
     stats: CoreStats,
@@ -223,6 +225,8 @@ impl VehicleCore {
                 fault: false,
             },
             last_measurement: None,
+            last_state: None,
+            engaged: true,
             applied: u,
             applied_prev: u,
             stats: CoreStats::default(),
@@ -286,6 +290,24 @@ impl VehicleCore {
         &self.applied_prev
     }
 
+    /// The controller drives the surfaces (true) or the trim goes out (false).
+    pub fn engaged(&self) -> bool {
+        self.engaged
+    }
+
+    /// Engages (filters restart from the next state, weights kept) or disengages (trim).
+    pub fn set_engaged(&mut self, engaged: bool) {
+        if engaged && !self.engaged {
+            self.flier.reset_filters();
+        }
+        self.engaged = engaged;
+    }
+
+    /// The last state received (decodable or not).
+    pub fn last_state(&self) -> Option<&HIL_STATE_QUATERNION_DATA> {
+        self.last_state.as_ref()
+    }
+
     /// The link was lost: the next state starts afresh (filters reset, weights kept, adaptation
     /// paused from that state on for `adaptation_pause_s`).
     pub fn link_lost(&mut self) {
@@ -297,6 +319,7 @@ impl VehicleCore {
     /// Answers one state: runs a control step (or repeats the last answer for a resend, or
     /// answers trim for a refused state). `lockstep` is echoed in the answer's flags.
     pub fn on_state(&mut self, msg: &HIL_STATE_QUATERNION_DATA, lockstep: bool) -> (HIL_ACTUATOR_CONTROLS_DATA, Event) {
+        self.last_state = Some(msg.clone());
         let m = match measurement(msg, &self.config.origin) {
             Ok(m) => m,
             Err(e) => {
@@ -332,6 +355,20 @@ impl VehicleCore {
                 self.paused_until_usec = None;
                 self.flier.set_adaptation_frozen(self.frozen);
             }
+        }
+        if !self.engaged {
+            self.last_measurement = Some(m);
+            self.last_output = AircraftOutput {
+                surfaces: self.trim.surfaces,
+                throttle: self.trim.throttle,
+                saturated: [false; 3],
+                fault: false,
+            };
+            let answer = self.answer(msg.time_usec, &self.trim.surfaces, self.trim.throttle, lockstep);
+            self.applied_prev = self.applied;
+            self.applied = self.trim.surfaces.to_vector();
+            self.last_answer = Some(answer.clone());
+            return (answer, event);
         }
         let out = self.flier.update(&m, &self.setpoint, dt);
         self.stats.steps += 1;

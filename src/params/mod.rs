@@ -14,6 +14,12 @@ use std::path::Path;
 
 use toml::Spanned;
 
+pub mod gcs_files;
+pub mod persist;
+
+pub use gcs_files::{export_parm, export_qgc, import};
+pub use persist::persist;
+
 use crate::control::aircraft::{AircraftSettings, NnInput};
 use crate::control::{PrefilterKind, UpdateLaw};
 
@@ -394,6 +400,15 @@ pub enum ParamError {
     /// The file could not be read.
     #[error("{path}: cannot read parameter file: {source}")]
     Io {
+        /// The file.
+        path: String,
+        /// The error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file could not be written (saving parameters).
+    #[error("{path}: cannot write parameter file: {source}")]
+    Write {
         /// The file.
         path: String,
         /// The error.

@@ -1,0 +1,223 @@
+//! Ground-station endpoints and their peers.
+//!
+//! - `udpout:<host:port>`: we send to a fixed address (where QGroundControl and MAVProxy
+//!   listen, 127.0.0.1:14550 by default) from an ephemeral port, and take replies on it.
+//! - `udpin:<addr:port>`: we listen (0.0.0.0:14551 by default); every sender becomes a peer
+//!   until it has been silent for the peer timeout.
+//!
+//! Everything we send to ground stations goes to every live peer of every endpoint, so several
+//! ground stations see the same vehicle at once.
+
+use std::fmt;
+use std::net::{SocketAddr, ToSocketAddrs};
+use std::str::FromStr;
+use std::task::{Context, Poll};
+use std::time::{Duration, Instant};
+
+use tokio::io::ReadBuf;
+use tokio::net::UdpSocket;
+
+/// A ground-station endpoint as given on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EndpointSpec {
+    /// Send to this address.
+    UdpOut(SocketAddr),
+    /// Listen on this address.
+    UdpIn(SocketAddr),
+}
+
+impl EndpointSpec {
+    /// QGroundControl's and MAVProxy's default: udpout 127.0.0.1:14550.
+    pub const DEFAULT_OUT: &'static str = "udpout:127.0.0.1:14550";
+    /// For clients that dial in: udpin 0.0.0.0:14551.
+    pub const DEFAULT_IN: &'static str = "udpin:0.0.0.0:14551";
+}
+
+impl fmt::Display for EndpointSpec {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            EndpointSpec::UdpOut(a) => write!(f, "udpout:{a}"),
+            EndpointSpec::UdpIn(a) => write!(f, "udpin:{a}"),
+        }
+    }
+}
+
+impl FromStr for EndpointSpec {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (kind, addr) =
+            s.split_once(':').ok_or_else(|| format!("{s:?}: expected udpout:<host:port> or udpin:<addr:port>"))?;
+        let resolved = addr
+            .to_socket_addrs()
+            .map_err(|e| format!("{s:?}: bad address {addr:?}: {e}"))?
+            .next()
+            .ok_or_else(|| format!("{s:?}: {addr:?} resolves to nothing"))?;
+        match kind {
+            "udpout" | "udp-out" => Ok(EndpointSpec::UdpOut(resolved)),
+            "udpin" | "udp-in" | "udp" => Ok(EndpointSpec::UdpIn(resolved)),
+            other => Err(format!("{s:?}: unknown endpoint kind {other:?} (udpout or udpin)")),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Peer {
+    socket: usize,
+    addr: SocketAddr,
+    last_seen: Instant,
+    permanent: bool,
+}
+
+/// The bound ground-station sockets and their peers.
+#[derive(Debug)]
+pub struct GcsLink {
+    sockets: Vec<(UdpSocket, EndpointSpec)>,
+    peers: Vec<Peer>,
+    /// Peers silent this long are dropped (udpout targets never are).
+    pub peer_timeout: Duration,
+    /// Send errors so far (the link carries on).
+    pub send_errors: u64,
+}
+
+/// Most peers kept at once; a new one beyond that replaces the longest silent.
+pub const MAX_PEERS: usize = 32;
+
+impl GcsLink {
+    /// Binds every endpoint (udpout from an ephemeral port on the matching address family).
+    pub async fn bind(specs: &[EndpointSpec], now: Instant) -> std::io::Result<Self> {
+        let mut sockets = Vec::with_capacity(specs.len());
+        let mut peers = Vec::new();
+        for spec in specs {
+            let socket = match spec {
+                EndpointSpec::UdpOut(target) => {
+                    let local: SocketAddr =
+                        if target.is_ipv4() { ([0, 0, 0, 0], 0).into() } else { ([0u16; 8], 0).into() };
+                    let s = UdpSocket::bind(local).await?;
+                    peers.push(Peer { socket: sockets.len(), addr: *target, last_seen: now, permanent: true });
+                    s
+                }
+                EndpointSpec::UdpIn(addr) => UdpSocket::bind(addr).await?,
+            };
+            sockets.push((socket, *spec));
+        }
+        Ok(GcsLink { sockets, peers, peer_timeout: Duration::from_secs(10), send_errors: 0 })
+    }
+
+    /// The bound local addresses, with their specs.
+    pub fn local_addrs(&self) -> Vec<(EndpointSpec, std::io::Result<SocketAddr>)> {
+        self.sockets.iter().map(|(s, spec)| (*spec, s.local_addr())).collect()
+    }
+
+    /// Live peers.
+    pub fn peer_count(&self) -> usize {
+        self.peers.len()
+    }
+
+    /// Polls every socket for a datagram: (socket index, length, sender).
+    pub fn poll_recv(
+        &self,
+        cx: &mut Context<'_>,
+        buf: &mut [u8],
+    ) -> Poll<(usize, std::io::Result<(usize, SocketAddr)>)> {
+        for (i, (s, _)) in self.sockets.iter().enumerate() {
+            let mut rb = ReadBuf::new(buf);
+            if let Poll::Ready(r) = s.poll_recv_from(cx, &mut rb) {
+                return Poll::Ready((i, r.map(|from| (rb.filled().len(), from))));
+            }
+        }
+        Poll::Pending
+    }
+
+    /// Waits for the next datagram on any socket.
+    pub async fn recv(&self, buf: &mut [u8]) -> (usize, std::io::Result<(usize, SocketAddr)>) {
+        std::future::poll_fn(|cx| self.poll_recv(cx, buf)).await
+    }
+
+    /// Notes that `from` sent on socket `socket` at `now` (a new peer is added).
+    pub fn seen(&mut self, socket: usize, from: SocketAddr, now: Instant) {
+        if let Some(p) = self.peers.iter_mut().find(|p| p.socket == socket && p.addr == from) {
+            p.last_seen = now;
+            return;
+        }
+        if self.peers.len() >= MAX_PEERS {
+            if let Some(i) =
+                (0..self.peers.len()).filter(|&i| !self.peers[i].permanent).min_by_key(|&i| self.peers[i].last_seen)
+            {
+                self.peers.swap_remove(i);
+            } else {
+                return;
+            }
+        }
+        tracing::info!("ground station {from} joined ({})", self.sockets[socket].1);
+        self.peers.push(Peer { socket, addr: from, last_seen: now, permanent: false });
+    }
+
+    /// Drops peers silent for longer than the peer timeout.
+    pub fn expire(&mut self, now: Instant) {
+        let timeout = self.peer_timeout;
+        self.peers.retain(|p| {
+            let keep = p.permanent || now.duration_since(p.last_seen) <= timeout;
+            if !keep {
+                tracing::info!("ground station {} timed out", p.addr);
+            }
+            keep
+        });
+    }
+
+    /// Sends `packet` to every live peer (errors are counted, not returned).
+    pub async fn broadcast(&mut self, packet: &[u8]) {
+        for p in &self.peers {
+            if self.sockets[p.socket].0.send_to(packet, p.addr).await.is_err() {
+                self.send_errors += 1;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn endpoints_parse_and_bad_ones_say_why() {
+        assert_eq!(
+            "udpout:127.0.0.1:14550".parse::<EndpointSpec>(),
+            Ok(EndpointSpec::UdpOut("127.0.0.1:14550".parse().expect("addr")))
+        );
+        assert_eq!(
+            "udpin:0.0.0.0:14551".parse::<EndpointSpec>(),
+            Ok(EndpointSpec::UdpIn("0.0.0.0:14551".parse().expect("addr")))
+        );
+        assert!("tcp:1.2.3.4:5".parse::<EndpointSpec>().expect_err("tcp").contains("unknown endpoint kind"));
+        assert!("udpout:nohost".parse::<EndpointSpec>().expect_err("no port").contains("bad address"));
+        assert!("14550".parse::<EndpointSpec>().expect_err("bare").contains("expected udpout"));
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn peers_join_get_broadcasts_and_time_out() {
+        let t0 = Instant::now();
+        let target = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+        let specs = [
+            EndpointSpec::UdpOut(target.local_addr().expect("addr")),
+            EndpointSpec::UdpIn("127.0.0.1:0".parse().expect("addr")),
+        ];
+        let mut link = GcsLink::bind(&specs, t0).await.expect("bind link");
+        let in_addr = link.local_addrs()[1].1.as_ref().copied().expect("udpin addr");
+        let client = UdpSocket::bind("127.0.0.1:0").await.expect("client");
+        client.send_to(b"hello", in_addr).await.expect("send");
+        let mut buf = [0u8; 64];
+        let (i, r) = link.recv(&mut buf).await;
+        let (n, from) = r.expect("recv");
+        assert_eq!((i, &buf[..n]), (1, &b"hello"[..]));
+        link.seen(i, from, t0);
+        assert_eq!(link.peer_count(), 2);
+        link.broadcast(b"telemetry").await;
+        for s in [&target, &client] {
+            let n = s.recv(&mut buf).await.expect("broadcast");
+            assert_eq!(&buf[..n], b"telemetry");
+        }
+        link.expire(t0 + Duration::from_secs(11));
+        assert_eq!(link.peer_count(), 1, "the udpin client timed out, the udpout target stays");
+    }
+}
