@@ -141,6 +141,35 @@ pub enum ParamsCmd {
         #[arg(value_enum)]
         preset: Preset,
     },
+    /// Print the parameters as a ground-station file: QGroundControl `.params` or
+    /// MAVProxy/ArduPilot `.parm`.
+    Export {
+        /// File format.
+        #[arg(long, value_enum)]
+        format: ExportFormat,
+        /// Parameter file to export (default: the built-in defaults).
+        #[arg(long)]
+        params: Option<PathBuf>,
+    },
+    /// Read a QGroundControl `.params`, MAVProxy `param save` or ArduPilot `.parm` file (format
+    /// detected): with `--into`, write its values into that TOML parameter file (atomically,
+    /// comments kept); without, print a complete TOML parameter file.
+    Import {
+        /// The ground-station file.
+        file: PathBuf,
+        /// TOML parameter file to update (its other values are the base).
+        #[arg(long)]
+        into: Option<PathBuf>,
+    },
+}
+
+/// Ground-station parameter file formats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ExportFormat {
+    /// QGroundControl `.params` (tab-separated, REAL32).
+    Qgc,
+    /// MAVProxy `param save` / ArduPilot `.parm`.
+    Mavproxy,
 }
 
 /// Built-in parameter sets.
@@ -364,6 +393,32 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
                 ),
             };
             write!(out, "{text}")?;
+        }
+        Cmd::Params(ParamsCmd::Export { format, params }) => {
+            let s = settings_from(&params, &[])?;
+            let text = match format {
+                ExportFormat::Qgc => params::export_qgc(&s, 1, 1),
+                ExportFormat::Mavproxy => params::export_parm(&s),
+            };
+            write!(out, "{text}")?;
+        }
+        Cmd::Params(ParamsCmd::Import { file, into }) => {
+            let text = std::fs::read_to_string(&file)
+                .map_err(|source| ParamError::Io { path: file.display().to_string(), source })?;
+            let base = settings_from(&into.clone().filter(|p| p.exists()), &[])?;
+            let s = params::import(&text, &file.display().to_string(), &base)?;
+            match into {
+                Some(path) => {
+                    let updates: Vec<(&str, f64)> = params::table().iter().map(|d| (d.name, d.get(&s))).collect();
+                    params::persist(&path, &updates)?;
+                    writeln!(out, "{}: {} parameters written from {}", path.display(), updates.len(), file.display())?;
+                }
+                None => write!(
+                    out,
+                    "{}",
+                    params::render(&s, &format!("cfbs controller parameters, imported from {}", file.display()))
+                )?,
+            }
         }
         Cmd::Params(ParamsCmd::Check { file }) => {
             params::load(&file)?;

@@ -101,3 +101,32 @@ fn params_list_shows_every_parameter() {
     let k1 = rows.iter().find(|r| r["name"] == "CFBS_K1_A").expect("CFBS_K1_A");
     assert_eq!(k1["value"], 8.0);
 }
+
+#[test]
+fn params_export_and_import_round_trip_through_ground_station_files() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for format in ["qgc", "mavproxy"] {
+        let (code, text, err) = cfbs(&["params", "export", "--format", format, "--params", "params/paper.toml"]);
+        assert_eq!(code, 0, "{err}");
+        let gcs_file = dir.path().join(format!("paper.{format}"));
+        std::fs::write(&gcs_file, &text).expect("write");
+        // Into a copy of the defaults: afterwards it holds the paper's values, comments kept.
+        let target = dir.path().join(format!("into-{format}.toml"));
+        std::fs::copy(concat!(env!("CARGO_MANIFEST_DIR"), "/params/default.toml"), &target).expect("copy");
+        let (code, _, err) =
+            cfbs(&["params", "import", gcs_file.to_str().expect("utf-8"), "--into", target.to_str().expect("utf-8")]);
+        assert_eq!(code, 0, "{err}");
+        let imported = cfbs::params::load(&target).expect("loads");
+        let paper = cfbs::params::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/params/paper.toml")))
+            .expect("paper");
+        for d in cfbs::params::table() {
+            assert_eq!(d.get(&imported) as f32, d.get(&paper) as f32, "{format}: {}", d.name);
+        }
+    }
+    // A typo in a QGC file: refused with its line, nothing written.
+    let bad = dir.path().join("bad.params");
+    std::fs::write(&bad, "# Onboard parameters\n1\t1\tCFBS_K1_AA\t3.0\t9\n").expect("write");
+    let (code, _, err) = cfbs(&["params", "import", bad.to_str().expect("utf-8")]);
+    assert_eq!(code, 1);
+    assert!(err.contains("bad.params:2") && err.contains("CFBS_K1_A"), "{err}");
+}

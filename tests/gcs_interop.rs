@@ -207,3 +207,88 @@ fn the_daemon_does_not_start_on_a_bad_parameter_file() {
         assert!(!String::from_utf8_lossy(&o.stdout).contains("vehicle link on"), "it started");
     }
 }
+
+#[test]
+fn mavproxy_fetches_every_parameter_and_sets_one() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let params = dir.path().join("tuned.toml");
+    std::fs::copy(root().join("params/default.toml"), &params).expect("copy defaults");
+    let daemon = Daemon::start(&["--params", params.to_str().expect("utf-8 path")]);
+    let mavproxy = python().parent().expect("venv bin").join("mavproxy.py");
+    let state = dir.path().join("mavproxy");
+    std::fs::create_dir_all(&state).expect("state dir");
+    let mut child = Command::new(python())
+        .arg(&mavproxy)
+        .arg(format!("--master=udpout:127.0.0.1:{}", daemon.gcs_port))
+        .arg(format!("--state-basedir={}", state.display()))
+        .arg("--cmd=set param_ftp false")
+        .current_dir(&state)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn mavproxy.py");
+    let mut stdin = child.stdin.take().expect("stdin");
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    let stdout = child.stdout.take().expect("stdout");
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let n = table_len();
+    // MAVProxy fetches the whole list on connect and saves it as mav.parm.
+    let saved = format!("Saved {n} parameters");
+    let mut seen = Vec::new();
+    let fetched = loop {
+        match rx.recv_timeout(Duration::from_secs(30)) {
+            Ok(l) if l.contains(&saved) => break true,
+            Ok(l) => seen.push(l),
+            Err(_) => break false,
+        }
+    };
+    assert!(fetched, "MAVProxy did not fetch {n} parameters: {seen:?}");
+    let parm = std::fs::read_to_string(state.join("mav.parm")).expect("mav.parm");
+    assert_eq!(parm.lines().filter(|l| !l.trim().is_empty()).count(), n);
+    // Then a command on its console: param set, retried by MAVProxy until the echo matches.
+    writeln!(stdin, "param set CFBS_K1_B 11").expect("write to mavproxy");
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    let mut written = false;
+    while std::time::Instant::now() < deadline && !written {
+        written = cfbs::params::load(&params).is_ok_and(|s| s.k1[1] == 11.0);
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let _ = writeln!(stdin, "exit");
+    drop(stdin);
+    if child.wait_timeout_or_kill(Duration::from_secs(10)).is_none() {
+        panic!("mavproxy.py did not exit");
+    }
+    assert!(written, "CFBS_K1_B not written by MAVProxy");
+    assert!(daemon.stop().0.success());
+}
+
+fn table_len() -> usize {
+    cfbs::params::table().len()
+}
+
+trait WaitTimeout {
+    fn wait_timeout_or_kill(&mut self, d: Duration) -> Option<std::process::ExitStatus>;
+}
+
+impl WaitTimeout for Child {
+    fn wait_timeout_or_kill(&mut self, d: Duration) -> Option<std::process::ExitStatus> {
+        let deadline = std::time::Instant::now() + d;
+        while std::time::Instant::now() < deadline {
+            if let Ok(Some(s)) = self.try_wait() {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let _ = self.kill();
+        let _ = self.wait();
+        None
+    }
+}
