@@ -81,7 +81,7 @@ pub enum Cmd {
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
-        /// Folder for the tlog, CSV and plots (default: runs/<UTC time>/).
+        /// Folder for the tlog, CSV and plots (default: `runs/<UTC time>/`).
         #[arg(long)]
         out: Option<PathBuf>,
     },

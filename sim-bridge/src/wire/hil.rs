@@ -322,8 +322,8 @@ fn check_limits(limits: &[f64; 3]) -> Result<(), WireError> {
 }
 
 /// HIL_ACTUATOR_CONTROLS for surfaces `surfaces` (rad) and throttle `throttle` (0..1):
-/// controls[0..3] = aileron, elevator, rudder divided by `limits` (rad, > 0) and clamped to ±1,
-/// controls[3] = throttle clamped to 0..1, the rest 0; `flags` bit 0 = `lockstep`;
+/// `controls[0..3]` = aileron, elevator, rudder divided by `limits` (rad, > 0) and clamped to ±1,
+/// `controls[3]` = throttle clamped to 0..1, the rest 0; `flags` bit 0 = `lockstep`;
 /// `mode` = MAV_MODE_FLAG bits. A non-finite input (or a limit that is not positive) gives a
 /// non-finite control, which [`surfaces_from_actuator_controls`] refuses.
 pub fn hil_actuator_controls(
@@ -353,8 +353,8 @@ pub fn hil_actuator_controls(
     }
 }
 
-/// The surfaces (rad) and throttle (0..1) of HIL_ACTUATOR_CONTROLS: controls[0..3] × `limits`,
-/// controls[3]; out-of-range values are clamped (±1, 0..1). Refuses non-finite controls and
+/// The surfaces (rad) and throttle (0..1) of HIL_ACTUATOR_CONTROLS: `controls[0..3]` × `limits`,
+/// `controls[3]`; out-of-range values are clamped (±1, 0..1). Refuses non-finite controls and
 /// limits that are not finite and positive.
 pub fn surfaces_from_actuator_controls(
     msg: &HIL_ACTUATOR_CONTROLS_DATA,
