@@ -610,3 +610,30 @@ fn inverse_or_nan(g: &nalgebra::Matrix3<f64>) -> nalgebra::Matrix3<f64> {
 fn advance_power(engine: &Engine, power: f64, throttle: f64, dt: f64) -> f64 {
     (power + engine.power_rate(power, engine.gearing_pct(throttle)) * dt).clamp(0.0, 100.0)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sp(alpha_deg: f64, mu_rad: f64, v: f64) -> Setpoint {
+        Setpoint { alpha_rad: alpha_deg.to_radians(), beta_rad: 0.0, mu_rad, airspeed_mps: v }
+    }
+
+    #[test]
+    fn setpoints_are_clamped_to_the_envelope_and_wrapping_mu_is_not_clamping() {
+        let lim = |s: &Setpoint| s.clamped(-5f64.to_radians(), 25f64.to_radians(), 0.2, 1.4, 120.0, 320.0);
+        // Inside: nothing clamped, even for μ values that wrapping changes in the last bit.
+        for mu_deg in [20.0f64, -20.0, 33.3, -79.9] {
+            let (x, v, clamped) = lim(&sp(3.0, mu_deg.to_radians(), 238.9));
+            assert!(!clamped, "μ {mu_deg}° flagged as clamped");
+            assert!((x[2] - mu_deg.to_radians()).abs() < 1e-15 && v == 238.9);
+        }
+        // One turn away is the same angle, not a clamp.
+        let (x, _, clamped) = lim(&sp(3.0, 20f64.to_radians() + std::f64::consts::TAU, 238.9));
+        assert!(!clamped && (x[2] - 20f64.to_radians()).abs() < 1e-12);
+        // Outside: clamped to the edge, and said so.
+        let (x, v, clamped) = lim(&sp(40.0, 2.0, 400.0));
+        assert!(clamped);
+        assert_eq!((x[0], x[2], v), (25f64.to_radians(), 1.4, 320.0));
+    }
+}
