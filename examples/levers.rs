@@ -70,7 +70,8 @@ fn main() -> anyhow::Result<()> {
                 "CFBS_XI1_7=20",
             ],
         ),
-        ("defaults, NN1 learns mu (GAM1_M = 1)", AircraftSettings::default(), &["CFBS_GAM1_M=1"]),
+        ("defaults, NN1 off on mu (GAM1_M = 0)", AircraftSettings::default(), &["CFBS_GAM1_M=0"]),
+        ("defaults, mu with the common sigma (SIG1X_M = 1)", AircraftSettings::default(), &["CFBS_SIG1X_M=1"]),
         ("defaults, NN1 beta at 0.3", AircraftSettings::default(), &["CFBS_GAM1_B=0.3"]),
         (
             "defaults, Xi1 = 14 (e = z)",

@@ -56,8 +56,9 @@ fn defaults_beat_the_paper_and_the_baselines() {
 
     let no_nn = fly(s, Baseline::NoNn);
     assert!(m.rms_deg.alpha < no_nn.rms_deg.alpha && m.rms_deg.beta < no_nn.rms_deg.beta);
-    // μ: the network is off on μ (CFBS_GAM1_M = 0), so μ ties no-nn (within 1 %).
-    assert!(m.rms_deg.mu <= 1.01 * no_nn.rms_deg.mu, "mu {} vs no-nn {}", m.rms_deg.mu, no_nn.rms_deg.mu);
+    assert!(m.rms_deg.mu < no_nn.rms_deg.mu, "mu {} vs no-nn {}", m.rms_deg.mu, no_nn.rms_deg.mu);
+    // ... and on μ because it learns Δ1μ (with its faster σ leak), not by luck.
+    assert!(m.delta1_nrmse_channels.mu < 1.0, "delta1 nrmse mu {}", m.delta1_nrmse_channels.mu);
 
     let exact = fly(s, Baseline::ExactModel);
     assert!(!exact.diverged);

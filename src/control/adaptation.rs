@@ -72,6 +72,7 @@ pub struct Adaptation<const L: usize, const N: usize> {
     frozen: bool,
     /// Per-output-channel gain Γ (the update is Ŵ̇ = Ξ(ζeᵀΓ − σŴ); Γ = I in the paper).
     channel_gain: SVector<f64, N>,
+    channel_sigma: SVector<f64, N>,
 }
 
 impl<const L: usize, const N: usize> Adaptation<L, N> {
@@ -81,7 +82,13 @@ impl<const L: usize, const N: usize> Adaptation<L, N> {
     /// See [`AdaptationConfig::validate`].
     pub fn new(cfg: AdaptationConfig<L>) -> Result<Self, ConfigError> {
         cfg.validate()?;
-        Ok(Self { cfg, w: SMatrix::zeros(), frozen: false, channel_gain: SVector::repeat(1.0) })
+        Ok(Self {
+            cfg,
+            w: SMatrix::zeros(),
+            frozen: false,
+            channel_gain: SVector::repeat(1.0),
+            channel_sigma: SVector::repeat(1.0),
+        })
     }
 
     /// The settings.
@@ -142,6 +149,19 @@ impl<const L: usize, const N: usize> Adaptation<L, N> {
         Ok(())
     }
 
+    /// Sets per-channel multipliers of σ (each finite and ≥ 0; 1 everywhere by default), so
+    /// one channel's estimate can leak faster than the others'.
+    ///
+    /// # Errors
+    /// [`ConfigError::NonPositive`] for a negative or non-finite entry; unchanged on error.
+    pub fn set_channel_sigma(&mut self, scale: SVector<f64, N>) -> Result<(), ConfigError> {
+        if let Some(&g) = scale.iter().find(|g| !(g.is_finite() && **g >= 0.0)) {
+            return Err(ConfigError::NonPositive { what: "channel sigma multiplier", value: g });
+        }
+        self.channel_sigma = scale;
+        Ok(())
+    }
+
     /// Whether adaptation is paused.
     pub fn is_frozen(&self) -> bool {
         self.frozen
@@ -154,9 +174,9 @@ impl<const L: usize, const N: usize> Adaptation<L, N> {
         }
         for j in 0..L {
             let xi = self.cfg.gain[j];
-            let decay = (-xi * self.cfg.sigma * dt).exp();
             let drive = dt * xi * zeta[j];
             for ch in 0..N {
+                let decay = (-xi * self.cfg.sigma * self.channel_sigma[ch] * dt).exp();
                 self.w[(j, ch)] = decay * self.w[(j, ch)] + drive * self.channel_gain[ch] * e[ch];
             }
         }
@@ -178,6 +198,25 @@ mod tests {
 
     fn cfg(w_max: f64) -> AdaptationConfig<3> {
         AdaptationConfig { gain: Vector3::new(1.0, 2.0, 0.5), sigma: 0.1, w_max }
+    }
+
+    #[test]
+    fn a_channel_sigma_multiplier_leaks_that_channel_only() {
+        let mut a = Adaptation::<3, 2>::new(cfg(100.0)).expect("valid");
+        a.set_channel_sigma(Vector2::new(1.0, 30.0)).expect("valid");
+        a.set_weights(SMatrix::repeat(1.0));
+        // No drive (e = 0): pure σ-decay, exp(−ξ_j σ s_ch t) per entry.
+        for _ in 0..200 {
+            a.update(&Vector3::repeat(0.5), &Vector2::zeros(), 0.005);
+        }
+        let w = a.weights();
+        for j in 0..3 {
+            let xi = cfg(100.0).gain[j];
+            assert!((w[(j, 0)] - (-xi * 0.1 * 1.0).exp()).abs() < 1e-12, "{w}");
+            assert!((w[(j, 1)] - (-xi * 0.1 * 30.0).exp()).abs() < 1e-12, "{w}");
+        }
+        assert!(a.set_channel_sigma(Vector2::new(-1.0, 1.0)).is_err());
+        assert!(a.set_channel_sigma(Vector2::new(f64::NAN, 1.0)).is_err());
     }
 
     #[test]

@@ -54,6 +54,9 @@ pub struct AircraftSettings {
     pub nn1_channel_gain: [f64; 3],
     /// NN2 per-channel learning gain Γ2 on [p, q, r] (1 = the paper).
     pub nn2_channel_gain: [f64; 3],
+    /// NN1 per-channel σ multiplier on [α, β, μ]: that channel's σ = `sigma1` × this (1 = the
+    /// paper, one σ for all).
+    pub nn1_channel_sigma: [f64; 3],
     /// σ-modification of NN1.
     pub sigma1: f64,
     /// σ-modification of NN2.
@@ -116,6 +119,7 @@ impl AircraftSettings {
             xi1: [0.5; NODES],
             xi2: [1e-2, 1e-2, 1e-2, 1e-2, 1e-1, 1e-2, 1e-1, 1e-1],
             nn1_channel_gain: [1.0; 3],
+            nn1_channel_sigma: [1.0; 3],
             nn2_channel_gain: [1.0; 3],
             sigma1: 0.01,
             sigma2: 0.01,
@@ -156,10 +160,12 @@ impl Default for AircraftSettings {
             // so the inner loop really runs at k2/2.
             k1: [10.0; 3],
             k2: [25.0; 3],
-            // NN1 learns fast (with Ξ1 = 0.5 it is a slow integrator and barely helps);
-            // it learns α and β, but not μ (learning μ made roll reversals worse).
+            // NN1 learns fast (with Ξ1 = 0.5 it is a slow integrator and barely helps).
+            // On μ it learns with 30× the σ-modification: with the common σ, learning μ made
+            // the roll reversals worse; leaking faster there lets it follow the reversals.
             xi1: [10.0; NODES],
-            nn1_channel_gain: [1.0, 1.0, 0.0],
+            nn1_channel_gain: [1.0; 3],
+            nn1_channel_sigma: [1.0, 1.0, 30.0],
             sigma1: 0.1,
             // NN2 as in the paper: measured to neither help nor hurt.
             xi2: [1e-2, 1e-2, 1e-2, 1e-2, 1e-1, 1e-2, 1e-1, 1e-1],
@@ -336,6 +342,7 @@ impl AircraftController {
         }
         let mut core = Cfbs::new(core_config(&settings)?)?;
         core.set_channel_gain(0, Vector3::from(settings.nn1_channel_gain))?;
+        core.set_channel_sigma(0, Vector3::from(settings.nn1_channel_sigma))?;
         core.set_channel_gain(1, Vector3::from(settings.nn2_channel_gain))?;
         let prefilter = Prefilter::new(settings.prefilter, SVector::repeat(settings.prefilter_tau))?;
         let power_pct = airframe.engine.gearing_pct(trim.throttle);
@@ -405,6 +412,9 @@ impl AircraftController {
         if !(s.aero_scale.is_finite() && s.aero_scale > 0.0) {
             return Err(ConfigError::NonPositive { what: "aero_scale", value: s.aero_scale });
         }
+        if let Some(&v) = s.nn1_channel_sigma.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
+            return Err(ConfigError::NonPositive { what: "nn1 channel sigma multiplier", value: v });
+        }
         let layout_changed = s.nn_input != self.settings.nn_input
             || s.rbf_width != self.settings.rbf_width
             || s.rbf_centre != self.settings.rbf_centre;
@@ -412,11 +422,13 @@ impl AircraftController {
             let mut core = Cfbs::new(cfg)?;
             core.set_channel_gain(0, Vector3::from(s.nn1_channel_gain))?;
             core.set_channel_gain(1, Vector3::from(s.nn2_channel_gain))?;
+            core.set_channel_sigma(0, Vector3::from(s.nn1_channel_sigma))?;
             self.core = core;
             self.initialized = false;
         } else {
             self.core.set_channel_gain(0, Vector3::from(s.nn1_channel_gain))?;
             self.core.set_channel_gain(1, Vector3::from(s.nn2_channel_gain))?;
+            self.core.set_channel_sigma(0, Vector3::from(s.nn1_channel_sigma))?;
             self.core.set_k(0, Vector3::from(s.k1))?;
             self.core.set_k(1, Vector3::from(s.k2))?;
             self.core.set_xi_gain(0, SVector::from_column_slice(&s.xi1))?;

@@ -446,6 +446,14 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
         self.weights[i].set_channel_gain(gamma)
     }
 
+    /// Sets block `i`'s per-channel σ multipliers, keeping Ŵ. Panics if `i ≥ B`.
+    ///
+    /// # Errors
+    /// [`ConfigError::NonPositive`]; unchanged on error.
+    pub fn set_channel_sigma(&mut self, i: usize, scale: SVector<f64, N>) -> Result<(), ConfigError> {
+        self.weights[i].set_channel_sigma(scale)
+    }
+
     /// Sets block `i`'s σ-modification, keeping Ŵ. Panics if `i ≥ B`.
     ///
     /// # Errors

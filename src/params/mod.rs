@@ -179,6 +179,33 @@ fn build() -> Vec<ParamDef> {
             |s, v| s.nn1_channel_gain[2] = v
         ),
         p!(
+            "CFBS_SIG1X_A",
+            0.0,
+            1000.0,
+            "",
+            "NN1 sigma multiplier on the alpha channel (sigma = CFBS_SIGMA1 x this; 1 = paper)",
+            |s| s.nn1_channel_sigma[0],
+            |s, v| s.nn1_channel_sigma[0] = v
+        ),
+        p!(
+            "CFBS_SIG1X_B",
+            0.0,
+            1000.0,
+            "",
+            "NN1 sigma multiplier on the beta channel (sigma = CFBS_SIGMA1 x this; 1 = paper)",
+            |s| s.nn1_channel_sigma[1],
+            |s, v| s.nn1_channel_sigma[1] = v
+        ),
+        p!(
+            "CFBS_SIG1X_M",
+            0.0,
+            1000.0,
+            "",
+            "NN1 sigma multiplier on the mu channel (sigma = CFBS_SIGMA1 x this; 1 = paper)",
+            |s| s.nn1_channel_sigma[2],
+            |s, v| s.nn1_channel_sigma[2] = v
+        ),
+        p!(
             "CFBS_GAM2_P",
             0.0,
             10.0,
