@@ -557,7 +557,6 @@ impl Gcs {
     }
 
     fn command(&mut self, now: Instant, m: &COMMAND_LONG_DATA, header: &MavHeader, core: &mut VehicleCore) {
-        let _ = now;
         let result = match m.command {
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
                 let engage = m.param1 >= 0.5;
@@ -666,10 +665,10 @@ fn apply_setpoint(core: &mut VehicleCore, v: [f64; 4], degrees: bool) -> Result<
 }
 
 fn autopilot_version() -> MavMessage {
-    let version = env!("CARGO_PKG_VERSION").split('.').map(|p| p.parse::<u32>().unwrap_or(0)).collect::<Vec<_>>();
-    let sw = (version.first().copied().unwrap_or(0) << 24)
-        | (version.get(1).copied().unwrap_or(0) << 16)
-        | (version.get(2).copied().unwrap_or(0) << 8)
+    let part = |v: &str| v.parse::<u32>().unwrap_or(0);
+    let sw = (part(env!("CARGO_PKG_VERSION_MAJOR")) << 24)
+        | (part(env!("CARGO_PKG_VERSION_MINOR")) << 16)
+        | (part(env!("CARGO_PKG_VERSION_PATCH")) << 8)
         | 0xFF; // FIRMWARE_VERSION_TYPE_OFFICIAL
     MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
         capabilities: MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
@@ -731,9 +730,9 @@ pub fn status_message(core: &VehicleCore, time_usec: u64, link_alive: bool) -> C
         m.xi1 = f(&st.core.xi[0]);
         m.delta1_hat = f(&st.core.delta_hat[0]);
         m.delta2_hat = f(&st.core.delta_hat[1]);
-        if let Some(model) = &st.model {
-            m.x1_dot_model = f(&(model.f1 + model.g1 * st.x2));
-            m.x2_dot_model = f(&(model.f2 + model.g2 * core.previous_applied_surfaces()));
+        if let Some((x1_dot_model, x2_dot_model)) = core.model_prediction() {
+            m.x1_dot_model = f(&x1_dot_model);
+            m.x2_dot_model = f(&x2_dot_model);
         }
         m.w1_norm = st.core.w_norm[0] as f32;
         m.w2_norm = st.core.w_norm[1] as f32;

@@ -227,6 +227,9 @@ pub async fn run_daemon(
     let mut stats = LinkStats::default();
     let mut latency = LatencyHistogram::new();
     let mut rx = [0u8; 2048];
+    // Where the accepted frames of the current vehicle datagram lie (offset, length), for the
+    // tlog; reused, so no allocation per datagram.
+    let mut frames: Vec<(usize, usize)> = Vec::with_capacity(16);
     let mut gcs_rx = [0u8; 2048];
     let mut tx = [0u8; MAX_FRAME_LEN];
     let mut sequence: u8 = 0;
@@ -309,9 +312,12 @@ pub async fn run_daemon(
         let datagram = &rx[..len];
         let mut state: Option<HIL_STATE_QUATERNION_DATA> = None;
         let mut truth: Option<CFBS_SIM_TRUTH_DATA> = None;
+        frames.clear();
         decode_frames(
             datagram,
             &mut |f| {
+                let raw = f.raw();
+                frames.push((raw.as_ptr() as usize - datagram.as_ptr() as usize, raw.len()));
                 if let Frame::Message { msg, .. } = f {
                     match msg {
                         MavMessage::HIL_STATE_QUATERNION(s) => state = Some(s),
@@ -325,7 +331,7 @@ pub async fn run_daemon(
         let wall_us = unix_us();
         let Some(state) = state else {
             if let Some(t) = tlog.as_deref_mut() {
-                log_frames(t, wall_us, datagram, &mut tlog_failed);
+                log_frames(t, wall_us, datagram, &frames, &mut tlog_failed);
             }
             continue;
         };
@@ -382,7 +388,7 @@ pub async fn run_daemon(
         }
         was_clamped = clamped;
         if let Some(t) = tlog.as_deref_mut() {
-            log_frames(t, wall_us, datagram, &mut tlog_failed);
+            log_frames(t, wall_us, datagram, &frames, &mut tlog_failed);
             record(t, unix_us(), &tx[..n], &mut tlog_failed);
         }
         if let Some(text) = &news {
@@ -432,12 +438,7 @@ fn handle_gcs(
     decode_frames(
         datagram,
         &mut |f| {
-            let raw = match &f {
-                Frame::Message { raw, .. }
-                | Frame::UnsupportedCommand { raw, .. }
-                | Frame::Unknown { raw, .. }
-                | Frame::Invalid { raw, .. } => *raw,
-            };
+            let raw = f.raw();
             if let Some(t) = tlog.as_deref_mut() {
                 record(t, wall_us, raw, tlog_failed);
             }
@@ -497,22 +498,12 @@ fn record(t: &mut TlogWriter, unix_us: u64, packet: &[u8], failed: &mut bool) {
     }
 }
 
-/// Writes each accepted frame of `datagram` as its own record (garbage is not logged).
-fn log_frames(t: &mut TlogWriter, unix_us: u64, datagram: &[u8], failed: &mut bool) {
-    let mut scratch = CodecStats::default();
-    decode_frames(
-        datagram,
-        &mut |f| {
-            let raw = match f {
-                Frame::Message { raw, .. }
-                | Frame::UnsupportedCommand { raw, .. }
-                | Frame::Unknown { raw, .. }
-                | Frame::Invalid { raw, .. } => raw,
-            };
-            record(t, unix_us, raw, failed);
-        },
-        &mut scratch,
-    );
+/// Writes each accepted frame of `datagram` (given as offset, length) as its own record; garbage
+/// is not logged.
+fn log_frames(t: &mut TlogWriter, unix_us: u64, datagram: &[u8], frames: &[(usize, usize)], failed: &mut bool) {
+    for &(at, len) in frames {
+        record(t, unix_us, &datagram[at..at + len], failed);
+    }
 }
 
 #[cfg(test)]

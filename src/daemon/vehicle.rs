@@ -128,6 +128,11 @@ impl StepClock {
     }
 }
 
+/// The output that flies `trim` (no saturation, no fault).
+fn trim_output(trim: &TrimPoint) -> AircraftOutput {
+    AircraftOutput { surfaces: trim.surfaces, throttle: trim.throttle, saturated: [false; 3], fault: false }
+}
+
 /// Counters of a vehicle core.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct CoreStats {
@@ -218,12 +223,7 @@ impl VehicleCore {
             frozen: false,
             pause_on_next: false,
             last_answer: None,
-            last_output: AircraftOutput {
-                surfaces: trim.surfaces,
-                throttle: trim.throttle,
-                saturated: [false; 3],
-                fault: false,
-            },
+            last_output: trim_output(&trim),
             last_measurement: None,
             last_state: None,
             engaged: true,
@@ -277,17 +277,6 @@ impl VehicleCore {
     /// The last accepted measurement.
     pub fn last_measurement(&self) -> Option<&Measurement> {
         self.last_measurement.as_ref()
-    }
-
-    /// The surfaces the last answer carries as the simulator decodes them (rad).
-    pub fn applied_surfaces(&self) -> &Vector3<f64> {
-        &self.applied
-    }
-
-    /// The surfaces of the answer before the last one (the input that produced the state just
-    /// answered), rad.
-    pub fn previous_applied_surfaces(&self) -> &Vector3<f64> {
-        &self.applied_prev
     }
 
     /// The controller drives the surfaces (true) or the trim goes out (false).
@@ -358,12 +347,7 @@ impl VehicleCore {
         }
         if !self.engaged {
             self.last_measurement = Some(m);
-            self.last_output = AircraftOutput {
-                surfaces: self.trim.surfaces,
-                throttle: self.trim.throttle,
-                saturated: [false; 3],
-                fault: false,
-            };
+            self.last_output = trim_output(&self.trim);
             let answer = self.answer(msg.time_usec, &self.trim.surfaces, self.trim.throttle, lockstep);
             self.applied_prev = self.applied;
             self.applied = self.trim.surfaces.to_vector();
@@ -391,6 +375,16 @@ impl VehicleCore {
         let pause = (self.config.adaptation_pause_s * 1e6).round() as u64;
         self.paused_until_usec = Some(from_usec.saturating_add(pause));
         self.flier.set_adaptation_frozen(true);
+    }
+
+    /// The nominal model's prediction at the last step: (f1 + g1·x2, f2 + g2·u) with x2 the
+    /// measured rates and u the surfaces that produced the state answered. `None` for the PID
+    /// or before the first step. The simulator's true ẋ1, ẋ2 minus these are Δ1, Δ2.
+    pub fn model_prediction(&self) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let Flier::Cfbs(c) = &self.flier else { return None };
+        let st = c.status();
+        let m = st.model.as_ref()?;
+        Some((m.f1 + m.g1 * st.x2, m.f2 + m.g2 * self.applied_prev))
     }
 
     /// The last step clamped its setpoint to the envelope.

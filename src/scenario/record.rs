@@ -15,14 +15,17 @@ fn arr(v: &Vector3<f64>) -> [f64; 3] {
     [v[0], v[1], v[2]]
 }
 
-/// True when the truth says the aircraft left the envelope a run is scored in (|α| > 45°,
-/// |β| > 30°, V < 60 m/s) or is not finite.
+/// True outside the envelope a run is scored in: |α| > 45°, |β| > 30°, V < 60 m/s, or any
+/// of them not finite.
+pub fn outside_envelope(alpha_rad: f64, beta_rad: f64, vt_mps: f64) -> bool {
+    !(alpha_rad.abs() <= 45f64.to_radians() && beta_rad.abs() <= 30f64.to_radians() && vt_mps >= 60.0)
+}
+
+/// True when the truth says the aircraft left the envelope ([`outside_envelope`]) or is not
+/// finite.
 pub fn diverged(truth: &CFBS_SIM_TRUTH_DATA) -> bool {
     let finite = truth.x1.iter().chain(truth.x2.iter()).all(|v| v.is_finite()) && truth.airspeed.is_finite();
-    !finite
-        || f64::from(truth.x1[0]).abs() > 45f64.to_radians()
-        || f64::from(truth.x1[1]).abs() > 30f64.to_radians()
-        || f64::from(truth.airspeed) < 60.0
+    !finite || outside_envelope(f64::from(truth.x1[0]), f64::from(truth.x1[1]), f64::from(truth.airspeed))
 }
 
 /// The row of the step `core` just ran, against the simulator truth `truth` of the same frame
@@ -49,10 +52,9 @@ pub fn row(truth: &CFBS_SIM_TRUTH_DATA, core: &VehicleCore) -> TraceRow {
             row.x1_tilde = arr(&st.core.x_tilde[0]);
             row.delta1_hat = arr(&st.core.delta_hat[0]);
             row.delta2_hat = arr(&st.core.delta_hat[1]);
-            if let Some(m) = &st.model {
-                let x2 = st.x2;
-                row.delta1 = arr(&(vec3(&truth.x1_dot) - (m.f1 + m.g1 * x2)));
-                row.delta2 = arr(&(vec3(&truth.x2_dot) - (m.f2 + m.g2 * core.previous_applied_surfaces())));
+            if let Some((x1_dot_model, x2_dot_model)) = core.model_prediction() {
+                row.delta1 = arr(&(vec3(&truth.x1_dot) - x1_dot_model));
+                row.delta2 = arr(&(vec3(&truth.x2_dot) - x2_dot_model));
             }
         }
         Flier::Pid(c) => {

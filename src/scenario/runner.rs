@@ -150,11 +150,7 @@ pub fn out_of_envelope(o: &Observation) -> bool {
     let a = &o.air;
     let finite = [a.vt_mps, a.alpha_rad, a.beta_rad, a.phi_rad, a.theta_rad, a.alt_m].iter().all(|v| v.is_finite())
         && o.body.omega_b_radps.iter().all(|v| v.is_finite());
-    !finite
-        || a.alpha_rad.abs() > 45f64.to_radians()
-        || a.beta_rad.abs() > 30f64.to_radians()
-        || a.vt_mps < 60.0
-        || a.alt_m < 0.0
+    !finite || record::outside_envelope(a.alpha_rad, a.beta_rad, a.vt_mps) || a.alt_m < 0.0
 }
 
 /// The controller `opts` selects for `scenario`, in a vehicle core ready for its first state.

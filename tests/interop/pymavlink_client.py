@@ -60,8 +60,8 @@ def fetch_params(m):
     return [got[i] for i in range(count)]
 
 
-def param_set(m, name, value):
-    m.mav.param_set_send(1, 1, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+def await_param(m, name):
+    """The next PARAM_VALUE for `name` (STATUSTEXTs met on the way are kept in STATUSTEXTS)."""
     deadline = time.time() + TIMEOUT
     while time.time() < deadline:
         p = m.recv_match(type=["PARAM_VALUE", "STATUSTEXT"], blocking=True, timeout=1.0)
@@ -69,17 +69,17 @@ def param_set(m, name, value):
             STATUSTEXTS.append(p.text)
         elif p is not None and p.param_id == name:
             return p.param_value
-    fail("no PARAM_VALUE answer for %s" % name)
+    fail("no PARAM_VALUE for %s" % name)
+
+
+def param_set(m, name, value):
+    m.mav.param_set_send(1, 1, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+    return await_param(m, name)
 
 
 def param_read(m, name):
     m.mav.param_request_read_send(1, 1, name.encode(), -1)
-    deadline = time.time() + TIMEOUT
-    while time.time() < deadline:
-        p = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0)
-        if p is not None and p.param_id == name:
-            return p.param_value
-    fail("no PARAM_VALUE for %s" % name)
+    return await_param(m, name)
 
 
 def command(m, cmd, params):

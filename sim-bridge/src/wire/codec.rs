@@ -99,6 +99,18 @@ pub enum Frame<'a> {
     },
 }
 
+impl<'a> Frame<'a> {
+    /// The complete raw frame, whatever its kind.
+    pub fn raw(&self) -> &'a [u8] {
+        match self {
+            Frame::Message { raw, .. }
+            | Frame::UnsupportedCommand { raw, .. }
+            | Frame::Unknown { raw, .. }
+            | Frame::Invalid { raw, .. } => raw,
+        }
+    }
+}
+
 /// Decodes every frame of `buf`, calling `out` with each decoded message, its header and its raw
 /// frame bytes, in order; everything else is counted in `stats` and skipped.
 pub fn decode_datagram<'a>(
