@@ -1,5 +1,6 @@
 //! The measurements behind the defaults: each lever of the issue, switched one at a
-//! time from the paper preset toward the defaults, flown on params/scenarios/paper.toml.
+//! time from the paper preset toward the paper-tuned preset (the defaults before the robustness
+//! campaign, `AircraftSettings::paper_tuned`), flown on params/scenarios/paper.toml.
 //!
 //! `cargo run --release --example levers` prints a Markdown table (README "Tuning").
 use cfbs::control::aircraft::AircraftSettings;
@@ -49,16 +50,16 @@ fn main() -> anyhow::Result<()> {
                 "CFBS_CF_OMEGA=80",
             ],
         ),
-        ("defaults", AircraftSettings::default(), &[]),
+        ("defaults", AircraftSettings::paper_tuned(), &[]),
         (
             "defaults, per-channel k1 = (18, 12, 10), k2 = (30, 25, 30), omega 100",
-            AircraftSettings::default(),
+            AircraftSettings::paper_tuned(),
             &["CFBS_K1_A=18", "CFBS_K1_B=12", "CFBS_K2_P=30", "CFBS_K2_R=30", "CFBS_CF_OMEGA=100"],
         ),
-        ("defaults, e = x~ (paper eq. 8)", AircraftSettings::default(), &["CFBS_UPDATE_LAW=0"]),
+        ("defaults, e = x~ (paper eq. 8)", AircraftSettings::paper_tuned(), &["CFBS_UPDATE_LAW=0"]),
         (
             "defaults, Xi1 = 20 (e = z)",
-            AircraftSettings::default(),
+            AircraftSettings::paper_tuned(),
             &[
                 "CFBS_XI1_0=20",
                 "CFBS_XI1_1=20",
@@ -70,12 +71,12 @@ fn main() -> anyhow::Result<()> {
                 "CFBS_XI1_7=20",
             ],
         ),
-        ("defaults, NN1 off on mu (GAM1_M = 0)", AircraftSettings::default(), &["CFBS_GAM1_M=0"]),
-        ("defaults, mu with the common sigma (SIG1X_M = 1)", AircraftSettings::default(), &["CFBS_SIG1X_M=1"]),
-        ("defaults, NN1 beta at 0.3", AircraftSettings::default(), &["CFBS_GAM1_B=0.3"]),
+        ("defaults, NN1 off on mu (GAM1_M = 0)", AircraftSettings::paper_tuned(), &["CFBS_GAM1_M=0"]),
+        ("defaults, mu with the common sigma (SIG1X_M = 1)", AircraftSettings::paper_tuned(), &["CFBS_SIG1X_M=1"]),
+        ("defaults, NN1 beta at 0.3", AircraftSettings::paper_tuned(), &["CFBS_GAM1_B=0.3"]),
         (
             "defaults, Xi1 = 14 (e = z)",
-            AircraftSettings::default(),
+            AircraftSettings::paper_tuned(),
             &[
                 "CFBS_XI1_0=14",
                 "CFBS_XI1_1=14",
@@ -89,7 +90,7 @@ fn main() -> anyhow::Result<()> {
         ),
         (
             "defaults, Xi1 = 14, e = x~",
-            AircraftSettings::default(),
+            AircraftSettings::paper_tuned(),
             &[
                 "CFBS_UPDATE_LAW=0",
                 "CFBS_XI1_0=14",
@@ -102,9 +103,13 @@ fn main() -> anyhow::Result<()> {
                 "CFBS_XI1_7=14",
             ],
         ),
-        ("defaults, state inputs (alpha, beta, V)", AircraftSettings::default(), &["CFBS_NN_INPUT=1"]),
-        ("defaults, no saturation compensation", AircraftSettings::default(), &["CFBS_SAT_COMP=0"]),
-        ("defaults, first-order prefilter 0.5 s", AircraftSettings::default(), &["CFBS_PF_ORDER=1", "CFBS_PF_TAU=0.5"]),
+        ("defaults, state inputs (alpha, beta, V)", AircraftSettings::paper_tuned(), &["CFBS_NN_INPUT=1"]),
+        ("defaults, no saturation compensation", AircraftSettings::paper_tuned(), &["CFBS_SAT_COMP=0"]),
+        (
+            "defaults, first-order prefilter 0.5 s",
+            AircraftSettings::paper_tuned(),
+            &["CFBS_PF_ORDER=1", "CFBS_PF_TAU=0.5"],
+        ),
     ];
     println!("| settings | RMS α ° | RMS β ° | RMS μ ° | max μ ° | sat % | Δ1 NRMSE α | no-nn RMS α ° | diverged |");
     println!("|---|---|---|---|---|---|---|---|---|");

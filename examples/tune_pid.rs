@@ -17,7 +17,7 @@
 //!      + 1000 · (1 + fraction of the run not flown) if it leaves the envelope or faults.
 //! Candidate cost = the mean of J over three flights of the manoeuvre: the nominal plant,
 //! the state delay raised to 20 ms (a delay margin), and the rate-loop gains (P, I, FF)
-//! ×1.5 (a gain margin: the same as 1.5× surface effectiveness). Without the two margin
+//! ×2 ([`STRESS_GAIN`], a gain margin: the same as 2× surface effectiveness). Without the two margin
 //! flights the search ends on the edge of stability (it limit-cycled with 10 ms of delay).
 //!
 //! Search: stage 1, a coarse grid over the pitch gains, then one over the lateral P gains;

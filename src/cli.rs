@@ -7,6 +7,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+use crate::campaign::{self, Campaign, CampaignError, CampaignOptions, Shard};
 use crate::control::aircraft::AircraftSettings;
 use crate::daemon::gcs::{Gcs, GcsConfig};
 use crate::daemon::{run_daemon, GroundStations, LinkConfig, LinkError, NoObserver};
@@ -91,6 +92,64 @@ pub enum Cmd {
     /// The parameter table and parameter files.
     #[command(subcommand)]
     Params(ParamsCmd),
+    /// Campaigns: grids and Monte Carlo draws of scenario runs, on all cores, sharded, merged.
+    #[command(subcommand)]
+    Campaign(CampaignCmd),
+}
+
+/// `cfbs campaign ...`
+#[derive(Debug, Subcommand)]
+pub enum CampaignCmd {
+    /// Fly every run of a campaign (or of one shard) in process and summarise it.
+    Run {
+        /// Campaign file (params/campaigns/*.toml).
+        file: PathBuf,
+        /// Parameter file of the controller under test (default: the built-in defaults).
+        #[arg(long)]
+        params: Option<PathBuf>,
+        /// Override one parameter, NAME=VALUE (repeatable).
+        #[arg(long = "set", value_name = "NAME=VALUE")]
+        set: Vec<String>,
+        /// Worker threads (default: every core).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Fly only the runs with K mod N = I (default: from SLURM_ARRAY_TASK_* or
+        /// JOB_COMPLETION_INDEX with --shard-count, else every run).
+        #[arg(long, value_name = "I/N")]
+        shard: Option<String>,
+        /// Number of shards when the index comes from JOB_COMPLETION_INDEX (Kubernetes).
+        #[arg(long)]
+        shard_count: Option<usize>,
+        /// Output folder (default: runs/campaign-<name>-<UTC time>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print summary.json's object.
+        #[arg(long)]
+        json: bool,
+        /// Skip the runs already recorded in <out>/runs.jsonl.
+        #[arg(long)]
+        resume: bool,
+    },
+    /// Print run K as a scenario file that `cfbs scenario run` flies to the same figures.
+    Show {
+        /// Campaign file.
+        file: PathBuf,
+        /// Run index K.
+        #[arg(long)]
+        run: usize,
+    },
+    /// Join shard folders into one: the outputs a single process writes.
+    Merge {
+        /// Shard output folders.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Print summary.json's object.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// `cfbs scenario ...`
@@ -179,6 +238,8 @@ pub enum Preset {
     Default,
     /// The paper's exact settings (params/paper.toml).
     Paper,
+    /// The previous defaults, tuned on the paper's one case (params/paper-tuned.toml).
+    PaperTuned,
 }
 
 /// `--baseline` values.
@@ -192,7 +253,11 @@ pub enum BaselineArg {
     ExactModel,
     /// The PX4-style PID cascade.
     Pid,
-    /// All three.
+    /// The same CFBS with integral action on z1 instead of the networks.
+    NoNnIntegral,
+    /// Incremental NDI on the rates, the same outer loop.
+    Indi,
+    /// All of them.
     All,
 }
 
@@ -203,6 +268,8 @@ impl BaselineArg {
             BaselineArg::NoNn => vec![Baseline::NoNn],
             BaselineArg::ExactModel => vec![Baseline::ExactModel],
             BaselineArg::Pid => vec![Baseline::Pid],
+            BaselineArg::NoNnIntegral => vec![Baseline::NoNnIntegral],
+            BaselineArg::Indi => vec![Baseline::Indi],
             BaselineArg::All => Baseline::ALL.to_vec(),
         }
     }
@@ -237,6 +304,10 @@ pub enum CliError {
     SigningKey(#[from] signing::SigningKeyError),
     #[error("cannot encode JSON: {0}")]
     Json(#[from] serde_json::Error),
+    #[error(transparent)]
+    Campaign(#[from] CampaignError),
+    #[error("{0}")]
+    Usage(String),
 }
 
 fn settings_from(params: &Option<PathBuf>, set: &[String]) -> Result<AircraftSettings, ParamError> {
@@ -253,6 +324,7 @@ fn settings_from(params: &Option<PathBuf>, set: &[String]) -> Result<AircraftSet
 fn metrics_json(m: &Metrics) -> serde_json::Value {
     serde_json::json!({
         "rms_deg": m.rms_deg,
+        "rms_ref_deg": m.rms_ref_deg,
         "max_abs_deg": m.max_abs_deg,
         "saturation_fraction": m.saturation_fraction,
         "delta1_nrmse": m.delta1_nrmse,
@@ -379,8 +451,8 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
             let text = match preset {
                 Preset::Default => params::render(
                     &AircraftSettings::default(),
-                    "cfbs controller parameters: our tuned defaults (the built-in defaults).\n\
-                     Measured on params/scenarios/paper.toml: README.md, \"Tuning\".\n\
+                    "cfbs controller parameters: our defaults (the built-in defaults), tuned on\n\
+                     params/campaigns/tuning.toml, reported on robustness.toml: README.md, \"Robust defaults\".\n\
                      Made with `cfbs params preset default`.",
                 ),
                 Preset::Paper => params::render(
@@ -390,6 +462,13 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
                      8 centres on the diagonal of (-0.5, 0.5)^3, width 1, e = x~ (eq. 8), first-order prefilter.\n\
                      Not given by the paper, chosen here: sigma, Wm, the command filter, the prefilter's 0.5 s.\n\
                      Made with `cfbs params preset paper`.",
+                ),
+                Preset::PaperTuned => params::render(
+                    &AircraftSettings::paper_tuned(),
+                    "cfbs controller parameters: the previous defaults, tuned on the paper's one case\n\
+                     (params/scenarios/paper.toml, nominal aero x2). Best there, but they depart in most of\n\
+                     params/campaigns/robustness.toml: README.md, \"Robust defaults\".\n\
+                     Made with `cfbs params preset paper-tuned`.",
                 ),
             };
             write!(out, "{text}")?;
@@ -418,6 +497,73 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
                     "{}",
                     params::render(&s, &format!("cfbs controller parameters, imported from {}", file.display()))
                 )?,
+            }
+        }
+        Cmd::Campaign(CampaignCmd::Run { file, params, set, jobs, shard, shard_count, out: dir, json, resume }) => {
+            let c = Campaign::load(&file).map_err(CampaignError::from)?;
+            let settings = settings_from(&params, &set)?;
+            let explicit = shard.as_deref().map(Shard::parse).transpose()?;
+            let shard = Shard::resolve(explicit, shard_count, |k| std::env::var(k).ok())?;
+            let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            if jobs == 0 {
+                return Err(CliError::Usage("--jobs must be at least 1".into()));
+            }
+            let dir = dir.unwrap_or_else(|| {
+                let stamp =
+                    demo::default_out_dir(SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs()));
+                let stamp = stamp.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+                PathBuf::from("runs").join(format!("campaign-{}-{stamp}", c.name))
+            });
+            let opts = CampaignOptions {
+                settings,
+                pid: Default::default(),
+                jobs,
+                shard,
+                out: dir.clone(),
+                resume,
+                progress: !json,
+            };
+            let started = std::time::Instant::now();
+            let (summary, written) = campaign::run_campaign(&c, &opts)?;
+            if json {
+                writeln!(out, "{}", serde_json::to_string(&summary)?)?;
+            } else {
+                let records = campaign::read_records(&dir.join("runs.jsonl"), false)?;
+                write!(out, "{}", summary.markdown(&records))?;
+                writeln!(
+                    out,
+                    "\n{} runs (shard {}/{}) in {:.1} s on {jobs} threads",
+                    summary.runs,
+                    shard.index,
+                    shard.count,
+                    started.elapsed().as_secs_f64()
+                )?;
+                for p in &written {
+                    writeln!(out, "wrote {}", p.display())?;
+                }
+            }
+        }
+        Cmd::Campaign(CampaignCmd::Show { file, run }) => {
+            let c = Campaign::load(&file).map_err(CampaignError::from)?;
+            let spec = c.run(run).ok_or_else(|| {
+                CliError::Usage(format!(
+                    "{}: run {run} does not exist (the campaign has {} runs)",
+                    file.display(),
+                    c.runs()
+                ))
+            })?;
+            write!(out, "{}", spec.text)?;
+        }
+        Cmd::Campaign(CampaignCmd::Merge { dirs, out: dir, json }) => {
+            let (summary, written) = campaign::merge(&dirs, &dir)?;
+            if json {
+                writeln!(out, "{}", serde_json::to_string(&summary)?)?;
+            } else {
+                let records = campaign::read_records(&dir.join("runs.jsonl"), false)?;
+                write!(out, "{}", summary.markdown(&records))?;
+                for p in &written {
+                    writeln!(out, "wrote {}", p.display())?;
+                }
             }
         }
         Cmd::Params(ParamsCmd::Check { file }) => {
@@ -468,7 +614,12 @@ fn cmd_run(
     // The trim the controller falls back to, at the scenario's initial condition (or the paper's).
     let plan = match &scenario {
         Some(s) => s.clone(),
-        None => Scenario::parse(PAPER_SCENARIO, "params/scenarios/paper.toml (bundled)")?,
+        None => {
+            // only its initial condition: the model error is the user's CFBS_AERO_SCALE
+            let mut p = Scenario::parse(PAPER_SCENARIO, "params/scenarios/paper.toml (bundled)")?;
+            p.plant.controller_aero_scale = args.settings.aero_scale;
+            p
+        }
     };
     let (_, trim_point) = runner::plant_for(&plan, &airframe)?;
     let opts = RunOptions { settings: args.settings, pid: Default::default(), baseline: Baseline::None };

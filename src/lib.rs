@@ -8,12 +8,15 @@
 //! - [`params`]: the one parameter table (name, default, range, unit, doc) and its TOML files.
 //! - [`scenario`]: scenario programs, the deterministic in-process runner, metrics, reports,
 //!   and `cfbs demo` (the daemon flying sim-bridge over loopback UDP).
+//! - [`campaign`]: many scenario runs (grids and Monte Carlo draws over the plant) on all
+//!   cores, sharded for clusters, merged, summarised per controller.
 //! - [`daemon`]: the vehicle loop's pure core and its UDP link (tokio).
 //! - [`link`]: the daemon's link layer: telemetry logs.
 //! - [`cli`]: the command line (the binary is a thin wrapper).
 //!
 //! The simulated aircraft, its nominal model and the wire live in [`sim_bridge`].
 
+pub mod campaign;
 pub mod cli;
 pub mod control;
 pub mod daemon;

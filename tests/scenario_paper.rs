@@ -25,6 +25,24 @@ fn the_shipped_parameter_files_are_the_presets() {
     assert_eq!(paper, AircraftSettings::paper());
     let default = cfbs::params::load(&root("params/default.toml")).expect("default.toml");
     assert_eq!(default, AircraftSettings::default());
+    let tuned = cfbs::params::load(&root("params/paper-tuned.toml")).expect("paper-tuned.toml");
+    assert_eq!(tuned, AircraftSettings::paper_tuned());
+}
+
+/// The robust defaults on the paper's case: they fly it, and their state-input network still
+/// earns its keep against the same controller without it. (They are slower here than the
+/// paper-tuned preset: README "Robust defaults" gives the trade.)
+#[test]
+fn robust_defaults_fly_the_paper_case_and_the_network_helps() {
+    let s = AircraftSettings::default();
+    let m = fly(s, Baseline::None);
+    eprintln!("defaults: {m:?}");
+    assert!(!m.diverged);
+    assert!(m.rms_deg.alpha <= 1.0 && m.rms_deg.beta <= 0.15 && m.rms_deg.mu <= 1.5, "{m:?}");
+    let no_nn = fly(s, Baseline::NoNn);
+    let gain = 1.0 - m.rms_deg.alpha / no_nn.rms_deg.alpha;
+    assert!(gain >= 0.20, "the network lowers RMS alpha by {:.1} % against no-nn", 100.0 * gain);
+    assert!(m.delta1_nrmse_channels.alpha < 1.0, "delta1 nrmse alpha {}", m.delta1_nrmse_channels.alpha);
 }
 
 #[test]
@@ -43,8 +61,8 @@ fn faithful_reproduction_with_the_papers_settings() {
 }
 
 #[test]
-fn defaults_beat_the_paper_and_the_baselines() {
-    let s = AircraftSettings::default();
+fn paper_tuned_preset_beats_the_paper_and_the_baselines_on_its_case() {
+    let s = AircraftSettings::paper_tuned();
     let m = fly(s, Baseline::None);
     eprintln!("defaults: {m:?}");
     assert!(!m.diverged);

@@ -28,8 +28,10 @@
 
 use std::path::Path;
 
-use crate::airframe::Airframe;
-use crate::sim::{Command, DisturbanceConfig, SimConfig, SimConfigError, Simulator};
+use nalgebra::Vector3;
+
+use crate::airframe::{AeroScale, Airframe, Surfaces};
+use crate::sim::{Command, DisturbanceConfig, SensorNoise, SimConfig, SimConfigError, Simulator};
 use crate::trim::{trim, Manoeuvre, TrimError, TrimRequest};
 
 use serde::Deserialize;
@@ -69,30 +71,113 @@ impl ScenarioError {
     }
 }
 
-/// The plant a scenario is flown on.
+/// The plant a scenario is flown on: the true aircraft's settings and the controller's model
+/// error. Every field has a key of the same name in the file's `[plant]` table.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Plant {
-    /// Aerodynamic scale of the controller's nominal model (2 = 100 % error).
+    /// Aerodynamic scale of the controller's nominal model, every coefficient (2 = 100 % error).
     pub controller_aero_scale: f64,
+    /// The nominal model's force coefficients (non-control parts), on top of the overall scale.
+    pub controller_force_scale: f64,
+    /// The nominal model's moment coefficients (non-control parts), on top of the overall scale.
+    pub controller_moment_scale: f64,
+    /// The nominal model's control derivatives, on top of the overall scale.
+    pub controller_control_scale: f64,
+    /// The c.g. the nominal model assumes, fraction of chord (`None`: the controller's own
+    /// setting, `CFBS_XCG`; the true aircraft flies at 0.35).
+    pub controller_xcg: Option<f64>,
+    /// The true surfaces' effectiveness, all three (1 = as filed).
+    pub surface_effectiveness: f64,
+    /// Per-surface effectiveness [aileron, elevator, rudder], times `surface_effectiveness`.
+    pub effectiveness: [f64; 3],
     /// The paper's disturbance on x1 and x2.
     pub disturbance: bool,
-    /// First-order actuator lag (20.2 rad/s).
+    /// Scale on the disturbance amplitudes (1 = the paper's [0.05, 0.01, 0.05]).
+    pub disturbance_scale: f64,
+    /// The disturbance's angular frequency, rad/s (the paper: π).
+    pub disturbance_frequency_radps: f64,
+    /// The disturbance's phase, rad.
+    pub disturbance_phase_rad: f64,
+    /// First-order actuator lag.
     pub actuator_lag: bool,
+    /// Its bandwidth, rad/s (the F-16's 20.2).
+    pub actuator_bandwidth_radps: f64,
+    /// Surface rate limit, rad/s (60°/s).
+    pub actuator_rate_limit_radps: f64,
     /// State output delay, s.
     pub state_delay_s: f64,
     /// Controller sample time (= simulator frame), s.
     pub sample_time_s: f64,
+    /// White noise 1σ on the measured α, β, φ, θ, rad.
+    pub noise_angle_rad: f64,
+    /// White noise 1σ on the measured body rates, rad/s.
+    pub noise_rate_radps: f64,
+    /// The noise generator's seed.
+    pub noise_seed: u64,
 }
 
 impl Default for Plant {
     fn default() -> Self {
         Plant {
             controller_aero_scale: 2.0,
+            controller_force_scale: 1.0,
+            controller_moment_scale: 1.0,
+            controller_control_scale: 1.0,
+            controller_xcg: None,
+            surface_effectiveness: 1.0,
+            effectiveness: [1.0; 3],
             disturbance: true,
+            disturbance_scale: 1.0,
+            disturbance_frequency_radps: std::f64::consts::PI,
+            disturbance_phase_rad: 0.0,
             actuator_lag: true,
+            actuator_bandwidth_radps: 20.2,
+            actuator_rate_limit_radps: 60f64.to_radians(),
             state_delay_s: 0.005,
             sample_time_s: 0.005,
+            noise_angle_rad: 0.0,
+            noise_rate_radps: 0.0,
+            noise_seed: 0,
         }
+    }
+}
+
+impl Plant {
+    /// The controller's nominal-model scales.
+    pub fn controller_aero(&self) -> AeroScale {
+        AeroScale {
+            overall: self.controller_aero_scale,
+            force: self.controller_force_scale,
+            moment: self.controller_moment_scale,
+            control: self.controller_control_scale,
+        }
+    }
+
+    /// The simulator settings for this plant.
+    pub fn sim_config(&self) -> SimConfig {
+        let d = DisturbanceConfig::default();
+        let mut config = SimConfig {
+            frame_s: self.sample_time_s,
+            state_delay_s: self.state_delay_s,
+            disturbance: DisturbanceConfig {
+                enabled: self.disturbance,
+                x1_amplitude: d.x1_amplitude * self.disturbance_scale,
+                x2_amplitude: d.x2_amplitude * self.disturbance_scale,
+                frequency_radps: self.disturbance_frequency_radps,
+                phase_rad: self.disturbance_phase_rad,
+            },
+            noise: SensorNoise {
+                angle_rad: self.noise_angle_rad,
+                rate_radps: self.noise_rate_radps,
+                seed: self.noise_seed,
+            },
+            ..SimConfig::default()
+        };
+        let a = &mut config.actuators;
+        a.lag_bandwidth_radps = self.actuator_lag.then_some(self.actuator_bandwidth_radps);
+        a.rate_limit_radps = Vector3::repeat(self.actuator_rate_limit_radps);
+        a.effectiveness = Vector3::from(self.effectiveness) * self.surface_effectiveness;
+        config
     }
 }
 
@@ -110,6 +195,9 @@ pub struct Initial {
     pub beta_rad: f64,
     /// Body rates, rad/s.
     pub omega_b_radps: [f64; 3],
+    /// Scale on the file's speeds: `speed_mps` above is already scaled, and every airspeed
+    /// command of the program is multiplied by it (1 = as written).
+    pub speed_scale: f64,
 }
 
 impl Default for Initial {
@@ -121,6 +209,7 @@ impl Default for Initial {
             alpha_rad: 0.5f64.to_radians(),
             beta_rad: 0.2f64.to_radians(),
             omega_b_radps: [0.08f64.to_radians(), 0.0, -0.07f64.to_radians()],
+            speed_scale: 1.0,
         }
     }
 }
@@ -153,6 +242,9 @@ pub struct Scenario {
     pub initial: Initial,
     /// The setpoint program, times strictly increasing.
     pub commands: Vec<CommandStep>,
+    /// Scale on the program's amplitudes: α and airspeed about the initial condition, β and μ
+    /// about zero (1 = as written).
+    pub command_scale: f64,
 }
 
 /// The setpoint at one time: [α, β, μ] in rad and airspeed in m/s.
@@ -179,6 +271,7 @@ struct Root {
     plant: Option<PlantFile>,
     #[serde(default)]
     initial: Option<InitialFile>,
+    command_scale: Option<Sf>,
     command: Spanned<Vec<Spanned<CommandFile>>>,
 }
 
@@ -186,16 +279,33 @@ struct Root {
 #[serde(deny_unknown_fields)]
 struct PlantFile {
     controller_aero_scale: Option<Sf>,
+    controller_force_scale: Option<Sf>,
+    controller_moment_scale: Option<Sf>,
+    controller_control_scale: Option<Sf>,
+    controller_xcg: Option<Sf>,
+    surface_effectiveness: Option<Sf>,
+    aileron_effectiveness: Option<Sf>,
+    elevator_effectiveness: Option<Sf>,
+    rudder_effectiveness: Option<Sf>,
     disturbance: Option<bool>,
+    disturbance_scale: Option<Sf>,
+    disturbance_frequency_radps: Option<Sf>,
+    disturbance_phase_rad: Option<Sf>,
     actuator_lag: Option<bool>,
+    actuator_bandwidth_radps: Option<Sf>,
+    actuator_rate_limit_degps: Option<Sf>,
     state_delay_s: Option<Sf>,
     sample_time_s: Option<Sf>,
+    noise_angle_deg: Option<Sf>,
+    noise_rate_degps: Option<Sf>,
+    noise_seed: Option<Spanned<i64>>,
 }
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct InitialFile {
     speed_mps: Option<Sf>,
+    speed_scale: Option<Sf>,
     altitude_m: Option<Sf>,
     alpha_deg: Option<Sf>,
     beta_deg: Option<Sf>,
@@ -279,17 +389,11 @@ impl Scenario {
         book.p_radps = ic.omega_b_radps[0];
         book.q_radps = ic.omega_b_radps[1];
         book.r_radps = ic.omega_b_radps[2];
-        let p = &self.plant;
-        let mut config = SimConfig {
-            frame_s: p.sample_time_s,
-            state_delay_s: p.state_delay_s,
-            disturbance: DisturbanceConfig { enabled: p.disturbance, ..DisturbanceConfig::default() },
-            ..SimConfig::default()
-        };
-        if !p.actuator_lag {
-            config.actuators.lag_bandwidth_radps = None;
-        }
-        let cmd = t.command();
+        let config = self.plant.sim_config();
+        // the trim deflections on surfaces of this effectiveness
+        let mut cmd = t.command();
+        let eff = config.actuators.effectiveness;
+        cmd.surfaces = Surfaces::from_vector(&cmd.surfaces.to_vector().component_div(&eff));
         let sim = Simulator::new(airframe.clone(), config, book.to_body(), cmd)?;
         Ok((sim, cmd))
     }
@@ -306,19 +410,68 @@ impl Scenario {
         let d = Plant::default();
         let plant = match &root.plant {
             None => d,
-            Some(p) => Plant {
-                controller_aero_scale: ctx.opt(
-                    &p.controller_aero_scale,
-                    "controller_aero_scale",
-                    0.1,
-                    10.0,
-                    d.controller_aero_scale,
-                )?,
-                disturbance: p.disturbance.unwrap_or(d.disturbance),
-                actuator_lag: p.actuator_lag.unwrap_or(d.actuator_lag),
-                state_delay_s: ctx.opt(&p.state_delay_s, "state_delay_s", 0.0, 0.5, d.state_delay_s)?,
-                sample_time_s: ctx.opt(&p.sample_time_s, "sample_time_s", 0.001, 0.1, d.sample_time_s)?,
-            },
+            Some(p) => {
+                let scale = |v: &Option<Sf>, what: &str, default: f64| ctx.opt(v, what, 0.1, 10.0, default);
+                let eff = |v: &Option<Sf>, what: &str| ctx.opt(v, what, 0.1, 2.0, 1.0);
+                Plant {
+                    controller_aero_scale: scale(
+                        &p.controller_aero_scale,
+                        "controller_aero_scale",
+                        d.controller_aero_scale,
+                    )?,
+                    controller_force_scale: scale(&p.controller_force_scale, "controller_force_scale", 1.0)?,
+                    controller_moment_scale: scale(&p.controller_moment_scale, "controller_moment_scale", 1.0)?,
+                    controller_control_scale: scale(&p.controller_control_scale, "controller_control_scale", 1.0)?,
+                    controller_xcg: p
+                        .controller_xcg
+                        .as_ref()
+                        .map(|v| ctx.ranged(v, "controller_xcg", 0.1, 0.6))
+                        .transpose()?,
+                    surface_effectiveness: eff(&p.surface_effectiveness, "surface_effectiveness")?,
+                    effectiveness: [
+                        eff(&p.aileron_effectiveness, "aileron_effectiveness")?,
+                        eff(&p.elevator_effectiveness, "elevator_effectiveness")?,
+                        eff(&p.rudder_effectiveness, "rudder_effectiveness")?,
+                    ],
+                    disturbance: p.disturbance.unwrap_or(d.disturbance),
+                    disturbance_scale: ctx.opt(&p.disturbance_scale, "disturbance_scale", 0.0, 10.0, 1.0)?,
+                    disturbance_frequency_radps: ctx.opt(
+                        &p.disturbance_frequency_radps,
+                        "disturbance_frequency_radps",
+                        0.0,
+                        100.0,
+                        d.disturbance_frequency_radps,
+                    )?,
+                    disturbance_phase_rad: ctx.opt(
+                        &p.disturbance_phase_rad,
+                        "disturbance_phase_rad",
+                        -7.0,
+                        7.0,
+                        0.0,
+                    )?,
+                    actuator_lag: p.actuator_lag.unwrap_or(d.actuator_lag),
+                    actuator_bandwidth_radps: ctx.opt(
+                        &p.actuator_bandwidth_radps,
+                        "actuator_bandwidth_radps",
+                        1.0,
+                        1000.0,
+                        d.actuator_bandwidth_radps,
+                    )?,
+                    actuator_rate_limit_radps: ctx
+                        .opt(&p.actuator_rate_limit_degps, "actuator_rate_limit_degps", 5.0, 1000.0, 60.0)?
+                        .to_radians(),
+                    state_delay_s: ctx.opt(&p.state_delay_s, "state_delay_s", 0.0, 0.5, d.state_delay_s)?,
+                    sample_time_s: ctx.opt(&p.sample_time_s, "sample_time_s", 0.001, 0.1, d.sample_time_s)?,
+                    noise_angle_rad: ctx.opt(&p.noise_angle_deg, "noise_angle_deg", 0.0, 5.0, 0.0)?.to_radians(),
+                    noise_rate_radps: ctx.opt(&p.noise_rate_degps, "noise_rate_degps", 0.0, 50.0, 0.0)?.to_radians(),
+                    noise_seed: match &p.noise_seed {
+                        None => 0,
+                        Some(v) => u64::try_from(*v.get_ref()).or_else(|_| {
+                            ctx.err(v.span().start, format!("noise_seed must be >= 0, got {}", v.get_ref()))
+                        })?,
+                    },
+                }
+            }
         };
         // the simulator integrates at 1 ms: the frame must be a whole number of ms
         let ms = plant.sample_time_s * 1000.0;
@@ -329,17 +482,26 @@ impl Scenario {
         let di = Initial::default();
         let initial = match &root.initial {
             None => di,
-            Some(i) => Initial {
-                speed_mps: ctx.opt(&i.speed_mps, "speed_mps", 60.0, 350.0, di.speed_mps)?,
-                altitude_m: ctx.opt(&i.altitude_m, "altitude_m", 0.0, 15_000.0, di.altitude_m)?,
-                alpha_rad: ctx.opt(&i.alpha_deg, "alpha_deg", -10.0, 30.0, di.alpha_rad.to_degrees())?.to_radians(),
-                beta_rad: ctx.opt(&i.beta_deg, "beta_deg", -20.0, 20.0, di.beta_rad.to_degrees())?.to_radians(),
-                omega_b_radps: [
-                    ctx.opt(&i.p_degps, "p_degps", -360.0, 360.0, di.omega_b_radps[0].to_degrees())?.to_radians(),
-                    ctx.opt(&i.q_degps, "q_degps", -180.0, 180.0, di.omega_b_radps[1].to_degrees())?.to_radians(),
-                    ctx.opt(&i.r_degps, "r_degps", -180.0, 180.0, di.omega_b_radps[2].to_degrees())?.to_radians(),
-                ],
-            },
+            Some(i) => {
+                let speed_scale = ctx.opt(&i.speed_scale, "speed_scale", 0.5, 2.0, 1.0)?;
+                let speed = ctx.opt(&i.speed_mps, "speed_mps", 60.0, 350.0, di.speed_mps)?;
+                if !(60.0..=350.0).contains(&(speed * speed_scale)) {
+                    let at = i.speed_scale.as_ref().map_or(0, |v| v.span().start);
+                    return ctx.err(at, format!("speed_scale {speed_scale} takes speed_mps {speed} outside 60..350"));
+                }
+                Initial {
+                    speed_mps: speed * speed_scale,
+                    altitude_m: ctx.opt(&i.altitude_m, "altitude_m", 0.0, 15_000.0, di.altitude_m)?,
+                    alpha_rad: ctx.opt(&i.alpha_deg, "alpha_deg", -10.0, 30.0, di.alpha_rad.to_degrees())?.to_radians(),
+                    beta_rad: ctx.opt(&i.beta_deg, "beta_deg", -20.0, 20.0, di.beta_rad.to_degrees())?.to_radians(),
+                    omega_b_radps: [
+                        ctx.opt(&i.p_degps, "p_degps", -360.0, 360.0, di.omega_b_radps[0].to_degrees())?.to_radians(),
+                        ctx.opt(&i.q_degps, "q_degps", -180.0, 180.0, di.omega_b_radps[1].to_degrees())?.to_radians(),
+                        ctx.opt(&i.r_degps, "r_degps", -180.0, 180.0, di.omega_b_radps[2].to_degrees())?.to_radians(),
+                    ],
+                    speed_scale,
+                }
+            }
         };
         let list = root.command.get_ref();
         if list.is_empty() {
@@ -378,7 +540,8 @@ impl Scenario {
             }
             commands.push(step);
         }
-        Ok(Scenario { name: root.name, duration_s, plant, initial, commands })
+        let command_scale = ctx.opt(&root.command_scale, "command_scale", 0.0, 3.0, 1.0)?;
+        Ok(Scenario { name: root.name, duration_s, plant, initial, commands, command_scale })
     }
 
     /// Reads and validates a scenario file.
@@ -408,8 +571,15 @@ impl Scenario {
                 s.mu_rad = v;
             }
             if let Some(v) = c.airspeed_mps {
-                s.airspeed_mps = v;
+                s.airspeed_mps = v * self.initial.speed_scale;
             }
+        }
+        if self.command_scale != 1.0 {
+            let (k, ic) = (self.command_scale, &self.initial);
+            s.alpha_rad = ic.alpha_rad + k * (s.alpha_rad - ic.alpha_rad);
+            s.beta_rad *= k;
+            s.mu_rad *= k;
+            s.airspeed_mps = ic.speed_mps + k * (s.airspeed_mps - ic.speed_mps);
         }
         s
     }

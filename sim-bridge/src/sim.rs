@@ -37,6 +37,9 @@ pub struct ActuatorConfig {
     pub rate_limit_radps: Vector3<f64>,
     /// First-order lag bandwidth 1/τ, rad/s; `None` for no lag.
     pub lag_bandwidth_radps: Option<f64>,
+    /// Effectiveness of each surface: the aerodynamics see this × the surface's position
+    /// (1 = as filed; 0.5 = a surface that does half of what the data says).
+    pub effectiveness: Vector3<f64>,
 }
 
 impl Default for ActuatorConfig {
@@ -46,6 +49,7 @@ impl Default for ActuatorConfig {
             limit_rad: Vector3::repeat(25f64.to_radians()),
             rate_limit_radps: Vector3::repeat(60f64.to_radians()),
             lag_bandwidth_radps: Some(20.2),
+            effectiveness: Vector3::repeat(1.0),
         }
     }
 }
@@ -61,6 +65,8 @@ pub struct DisturbanceConfig {
     pub x2_amplitude: Vector3<f64>,
     /// Angular frequency ω, rad/s.
     pub frequency_radps: f64,
+    /// Phase φ, rad: the disturbance is sin(ω t + φ)·amplitude.
+    pub phase_rad: f64,
 }
 
 impl Default for DisturbanceConfig {
@@ -71,6 +77,7 @@ impl Default for DisturbanceConfig {
             x1_amplitude: Vector3::new(0.05, 0.01, 0.05),
             x2_amplitude: Vector3::new(0.05, 0.01, 0.05),
             frequency_radps: std::f64::consts::PI,
+            phase_rad: 0.0,
         }
     }
 }
@@ -81,7 +88,7 @@ impl DisturbanceConfig {
         if !self.enabled {
             return ChannelDisturbance::default();
         }
-        let s = (self.frequency_radps * t_s).sin();
+        let s = (self.frequency_radps * t_s + self.phase_rad).sin();
         ChannelDisturbance { x1: self.x1_amplitude * s, x2: self.x2_amplitude * s }
     }
 }
@@ -105,6 +112,33 @@ pub struct SimConfig {
     pub xcg_chord: f64,
     /// Which physical effects act.
     pub physics: Physics,
+    /// White noise on the observation [`Simulator::step`] returns (the truth stays clean).
+    pub noise: SensorNoise,
+}
+
+/// Gaussian white noise on what the controller sees, drawn once per frame from a seeded
+/// generator (the same seed gives the same noise).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SensorNoise {
+    /// 1σ on the measured α, β, φ and θ, rad.
+    pub angle_rad: f64,
+    /// 1σ on each body rate, rad/s.
+    pub rate_radps: f64,
+    /// Generator seed.
+    pub seed: u64,
+}
+
+impl SensorNoise {
+    fn is_on(&self) -> bool {
+        self.angle_rad > 0.0 || self.rate_radps > 0.0
+    }
+}
+
+/// One standard-normal draw (Box–Muller).
+fn standard_normal(rng: &mut impl rand::Rng) -> f64 {
+    let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1]
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 impl Default for SimConfig {
@@ -118,6 +152,7 @@ impl Default for SimConfig {
             state_delay_s: 0.0,
             xcg_chord: 0.35,
             physics: Physics::default(),
+            noise: SensorNoise::default(),
         }
     }
 }
@@ -171,8 +206,19 @@ impl SimConfig {
                 return bad("actuators.lag_bandwidth_radps", w, "must be finite and > 0");
             }
         }
+        if let Some(&e) = a.effectiveness.iter().find(|e| !(e.is_finite() && **e > 0.0)) {
+            return bad("actuators.effectiveness", e, "must be finite and > 0");
+        }
+        let noise = &self.noise;
+        for (name, v) in [("noise.angle_rad", noise.angle_rad), ("noise.rate_radps", noise.rate_radps)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(name, v, "must be finite and >= 0");
+            }
+        }
         let d = &self.disturbance;
-        if !(d.frequency_radps.is_finite() && d.x1_amplitude.iter().chain(d.x2_amplitude.iter()).all(|v| v.is_finite()))
+        if !(d.frequency_radps.is_finite()
+            && d.phase_rad.is_finite()
+            && d.x1_amplitude.iter().chain(d.x2_amplitude.iter()).all(|v| v.is_finite()))
         {
             return bad("disturbance", d.frequency_radps, "amplitudes and frequency must be finite");
         }
@@ -269,6 +315,7 @@ pub struct Simulator {
     command: Command,
     rejected_commands: u64,
     history: VecDeque<Observation>,
+    noise_rng: rand::rngs::StdRng,
 }
 
 impl Simulator {
@@ -293,6 +340,7 @@ impl Simulator {
             command: Command::default(),
             rejected_commands: 0,
             history: VecDeque::with_capacity(delay_frames + 2),
+            noise_rng: rand::SeedableRng::seed_from_u64(config.noise.seed),
         };
         sim.command = sim.limited(&command);
         sim.surfaces = sim.command.surfaces.to_vector();
@@ -338,9 +386,14 @@ impl Simulator {
         Command { throttle: c.throttle.clamp(0.0, 1.0), surfaces: Surfaces::from_vector(&u) }
     }
 
+    /// What the aerodynamics see of the surface positions (× their effectiveness).
+    fn effective(&self, surf: &Vector3<f64>) -> Surfaces {
+        Surfaces::from_vector(&surf.component_mul(&self.config.actuators.effectiveness))
+    }
+
     fn derivative(&self, t: f64, x: &Packed) -> (Packed, BodyDerivative) {
         let (body, surf) = unpack(x);
-        let surfaces = Surfaces::from_vector(&surf);
+        let surfaces = self.effective(&surf);
         let d = self.config.disturbance.at(t);
         let dx = dynamics::derivative(
             &self.airframe,
@@ -380,7 +433,9 @@ impl Simulator {
         let (book_dot, mu_dot) = BookState::rates(&self.body, &dx);
         let air = self.body.air_state();
         let surfaces = Surfaces::from_vector(&self.surfaces);
-        let loads = dx.loads.unwrap_or_else(|| self.airframe.loads(&air, &surfaces, self.config.xcg_chord));
+        let loads = dx
+            .loads
+            .unwrap_or_else(|| self.airframe.loads(&air, &self.effective(&self.surfaces), self.config.xcg_chord));
         let mut force = Vector3::zeros();
         if self.config.physics.aerodynamics {
             force += loads.aero_force_b_n;
@@ -448,7 +503,34 @@ impl Simulator {
             self.history.pop_front();
         }
         self.history.push_back(obs);
-        self.history[0]
+        let seen = self.history[0];
+        if self.config.noise.is_on() {
+            self.noisy(seen)
+        } else {
+            seen
+        }
+    }
+
+    /// `obs` with the configured white noise on α, β, φ, θ and the body rates (airspeed,
+    /// heading and position kept).
+    fn noisy(&mut self, mut obs: Observation) -> Observation {
+        let n = self.config.noise;
+        let rng = &mut self.noise_rng;
+        let mut draw = |sigma: f64| sigma * standard_normal(rng);
+        let b = &mut obs.body;
+        let (phi, theta, psi) = dynamics::euler_angles(&b.q_ned_from_body);
+        let (d_phi, d_theta) = (draw(n.angle_rad), draw(n.angle_rad));
+        b.q_ned_from_body = dynamics::from_euler(phi + d_phi, theta + d_theta, psi);
+        let vt = b.vt_mps();
+        let alpha = b.v_body_mps[2].atan2(b.v_body_mps[0]) + draw(n.angle_rad);
+        let beta = (b.v_body_mps[1] / vt).clamp(-1.0, 1.0).asin() + draw(n.angle_rad);
+        b.v_body_mps = vt * Vector3::new(alpha.cos() * beta.cos(), beta.sin(), alpha.sin() * beta.cos());
+        for w in b.omega_b_radps.iter_mut() {
+            *w += draw(n.rate_radps);
+        }
+        obs.air = obs.body.air_state();
+        obs.book = BookState::from_body(&obs.body);
+        obs
     }
 
     /// Replaces the state (for tests and resets); keeps time and command.

@@ -107,6 +107,35 @@ pub struct AircraftSettings {
     pub airspeed_ki: f64,
     /// c.g. the nominal model assumes, fraction of chord.
     pub xcg: f64,
+    /// Control-effectiveness estimation: adaptation gain Γθ of θ̂, the per-surface scale on the
+    /// nominal g2 (0 = off, θ̂ = 1: the paper).
+    pub effectiveness_gain: f64,
+    /// Lower bound of θ̂ (projection).
+    pub effectiveness_min: f64,
+    /// Upper bound of θ̂ (projection).
+    pub effectiveness_max: f64,
+    /// σ-leak of θ̂ towards 1, 1/s.
+    pub effectiveness_sigma: f64,
+    /// The last block: the paper's backstepping step, or incremental NDI (the `indi` baseline).
+    pub inner_loop: InnerLoop,
+}
+
+/// How the last block turns the filtered rate command into surfaces.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum InnerLoop {
+    /// The paper's step 2: u = −g2⁻¹(k2 x̃2 + f2 + g1ᵀz1 + Ŵ2ᵀζ2 − ẋ2c).
+    #[default]
+    Backstepping,
+    /// Incremental nonlinear dynamic inversion: u = u₀ + g2⁻¹(ν − ω̇₀), ν = ẋ2c + k2(x2c − x2),
+    /// with ω̇₀ the angular acceleration from filtered gyro differences and u₀ the surfaces
+    /// through the same first-order low-pass (synchronised), no model of f2.
+    Indi {
+        /// The low-pass bandwidth on the gyros and the surfaces, rad/s.
+        filter_radps: f64,
+        /// The nominal actuator bandwidth the surface commands go through before that filter
+        /// (the surfaces are not measured), rad/s.
+        actuator_radps: f64,
+    },
 }
 
 impl AircraftSettings {
@@ -146,38 +175,62 @@ impl AircraftSettings {
             airspeed_kp: 0.05,
             airspeed_ki: 0.01,
             xcg: 0.35,
+            effectiveness_gain: 0.0,
+            effectiveness_min: 0.3,
+            effectiveness_max: 3.0,
+            effectiveness_sigma: 0.0,
+            inner_loop: InnerLoop::Backstepping,
         }
     }
 }
 
-impl Default for AircraftSettings {
-    /// Our tuned defaults: measured on `params/scenarios/paper.toml` (see
-    /// `params/default.toml` for the figures and the reason behind each departure
-    /// from the paper).
-    fn default() -> Self {
+impl AircraftSettings {
+    /// The previous defaults, tuned on the paper's one case (`params/scenarios/paper.toml`,
+    /// nominal aero ×2): RMS α 0.163°, β 0.015°, μ 0.329° there, but they depart in most of
+    /// the robustness campaign (fast NN1 on tracking errors, k2 = 25 against slow actuators).
+    /// Kept as the `paper-tuned` preset (`params/paper-tuned.toml`).
+    pub fn paper_tuned() -> Self {
         AircraftSettings {
-            // k2 > k1, as the paper itself advises; the nominal g2 is twice the true one,
-            // so the inner loop really runs at k2/2.
             k1: [10.0; 3],
             k2: [25.0; 3],
-            // NN1 learns fast (with Ξ1 = 0.5 it is a slow integrator and barely helps).
-            // On μ it learns with 30× the σ-modification: with the common σ, learning μ made
-            // the roll reversals worse; leaking faster there lets it follow the reversals.
             xi1: [10.0; NODES],
             nn1_channel_gain: [1.0; 3],
             nn1_channel_sigma: [1.0, 1.0, 30.0],
             sigma1: 0.1,
-            // NN2 as in the paper: measured to neither help nor hurt.
             xi2: [1e-2, 1e-2, 1e-2, 1e-2, 1e-1, 1e-2, 1e-1, 1e-1],
             nn2_channel_gain: [1.0; 3],
             sigma2: 0.01,
             update_law: UpdateLaw::Compensated,
             filter_omega: 80.0,
             prefilter: PrefilterKind::SecondOrder,
-            // the same 10–90 % rise time (1.1 s) as the paper preset's first-order 0.5 s
             prefilter_tau: 0.33,
             saturation_compensation: true,
+            aero_scale: 1.0,
             ..AircraftSettings::paper()
+        }
+    }
+}
+
+impl Default for AircraftSettings {
+    /// Our defaults: tuned on `params/campaigns/tuning.toml` (its own manoeuvres and draws;
+    /// reported on `robustness.toml`), for the worst case of the campaign rather than for the
+    /// paper's one case. README "Robust defaults" gives the search and the figures.
+    fn default() -> Self {
+        AircraftSettings {
+            // Gains the whole campaign survives: with actuators down to 10 rad/s, 20 ms of
+            // delay and a nominal g2 off by up to 2× either way, the inner loop's real gain
+            // k2·g2/g2n must stay below ~15 rad/s; k1 below the inner loop, α the fastest.
+            k1: [5.0, 3.0, 4.0],
+            k2: [10.0, 12.0, 8.0],
+            // NN1 learns Δ1 as a function of the flight state (α, β, V normalised to the
+            // envelope, a 2×2×2 grid), at 0.3 of Ξ1 = 10: on tracking-error inputs the
+            // fast network acted as a high-gain integrator and departed with slow actuators.
+            nn_input: NnInput::State,
+            nn1_channel_gain: [0.3; 3],
+            filter_omega: 40.0,
+            // the rest as the paper-tuned preset: NN2 as in the paper, e = z, second-order
+            // prefilter τ = 0.33 s, saturation compensation, aero scale 1 (the user's model)
+            ..AircraftSettings::paper_tuned()
         }
     }
 }
@@ -274,8 +327,10 @@ pub struct AircraftStatus {
     pub yc: Vector3<f64>,
     /// ẏc, rad/s.
     pub yc_dot: Vector3<f64>,
-    /// The nominal model used this step.
+    /// The nominal model used this step (g2 as the nominal model gives it, before θ̂).
     pub model: Option<StrictFeedback>,
+    /// The control-effectiveness estimate θ̂ [δa, δe, δr] (1 = the nominal g2).
+    pub effectiveness: Vector3<f64>,
     /// Surfaces before the limits, rad.
     pub u_raw: Vector3<f64>,
     /// The last output.
@@ -298,8 +353,23 @@ pub struct AircraftController {
     airspeed_integral: f64,
     /// The nominal model's engine power (it sees only its own throttle commands), %.
     power_pct: f64,
+    /// Control-effectiveness estimate θ̂ per surface (kept across filter resets).
+    theta: Vector3<f64>,
+    /// The nominal g2 and the surfaces of the last step, for θ̂'s update.
+    last_g2: Option<(nalgebra::Matrix3<f64>, Vector3<f64>)>,
+    /// INDI: the filtered body rates and surfaces, and the filtered rates of the last step.
+    indi: Option<IndiState>,
+    /// The airspeed command in force (NaN before the first step).
+    last_airspeed_cmd: f64,
     initialized: bool,
     status: AircraftStatus,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct IndiState {
+    omega_f: Vector3<f64>,
+    u_act: Vector3<f64>,
+    u_f: Vector3<f64>,
 }
 
 fn rbf_for(s: &AircraftSettings) -> Result<Rbf<3, NODES>, ConfigError> {
@@ -340,6 +410,7 @@ impl AircraftController {
         if !(settings.aero_scale.is_finite() && settings.aero_scale > 0.0) {
             return Err(ConfigError::NonPositive { what: "aero_scale", value: settings.aero_scale });
         }
+        check_effectiveness(&settings)?;
         let mut core = Cfbs::new(core_config(&settings)?)?;
         core.set_channel_gain(0, Vector3::from(settings.nn1_channel_gain))?;
         core.set_channel_sigma(0, Vector3::from(settings.nn1_channel_sigma))?;
@@ -348,13 +419,22 @@ impl AircraftController {
         let power_pct = airframe.engine.gearing_pct(trim.throttle);
         Ok(AircraftController {
             settings,
-            nominal: airframe.clone().with_aero_scale(settings.aero_scale),
+            // the overall scale from the settings; any per-group scales of `airframe` kept
+            nominal: {
+                let mut a = airframe.clone();
+                a.aero_scale.overall = settings.aero_scale;
+                a
+            },
             core,
             prefilter,
             trim,
             u_applied: trim.surfaces.to_vector(),
             airspeed_integral: 0.0,
             power_pct,
+            theta: Vector3::repeat(1.0),
+            last_g2: None,
+            indi: None,
+            last_airspeed_cmd: f64::NAN,
             initialized: false,
             status: AircraftStatus {
                 core: CfbsStatus::default(),
@@ -364,6 +444,7 @@ impl AircraftController {
                 yc: Vector3::zeros(),
                 yc_dot: Vector3::zeros(),
                 model: None,
+                effectiveness: Vector3::repeat(1.0),
                 u_raw: Vector3::zeros(),
                 output: AircraftOutput {
                     surfaces: trim.surfaces,
@@ -415,11 +496,15 @@ impl AircraftController {
         if let Some(&v) = s.nn1_channel_sigma.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
             return Err(ConfigError::NonPositive { what: "nn1 channel sigma multiplier", value: v });
         }
+        check_effectiveness(&s)?;
         let layout_changed = s.nn_input != self.settings.nn_input
             || s.rbf_width != self.settings.rbf_width
             || s.rbf_centre != self.settings.rbf_centre;
         if layout_changed {
+            // a freeze (no-nn, a paused adaptation) survives the rebuild
+            let frozen = self.core.is_frozen();
             let mut core = Cfbs::new(cfg)?;
+            core.set_frozen(frozen);
             core.set_channel_gain(0, Vector3::from(s.nn1_channel_gain))?;
             core.set_channel_gain(1, Vector3::from(s.nn2_channel_gain))?;
             core.set_channel_sigma(0, Vector3::from(s.nn1_channel_sigma))?;
@@ -449,14 +534,27 @@ impl AircraftController {
         self.prefilter.set_tau(SVector::repeat(s.prefilter_tau))?;
         self.prefilter.set_kind(s.prefilter);
         if s.aero_scale != self.settings.aero_scale {
-            self.nominal.aero_scale = s.aero_scale;
+            self.nominal.aero_scale.overall = s.aero_scale;
         }
         self.settings = s;
         Ok(())
     }
 
-    fn clamp_setpoint(&self, sp: &Setpoint) -> (Vector3<f64>, f64, bool) {
+    /// The setpoint clamped to the envelope; a non-finite channel keeps the last command (a
+    /// NaN must never reach the throttle or the surfaces, nor reset the learnt weights).
+    fn clamp_setpoint(&self, sp: &Setpoint, vt_mps: f64) -> (Vector3<f64>, f64, bool) {
         let s = &self.settings;
+        let last = &self.status.command;
+        let keep = |v: f64, old: f64| if v.is_finite() { v } else { old };
+        let sp = Setpoint {
+            alpha_rad: keep(sp.alpha_rad, last[0]),
+            beta_rad: keep(sp.beta_rad, last[1]),
+            mu_rad: keep(sp.mu_rad, last[2]),
+            airspeed_mps: keep(
+                sp.airspeed_mps,
+                if self.last_airspeed_cmd.is_finite() { self.last_airspeed_cmd } else { vt_mps },
+            ),
+        };
         sp.clamped(s.alpha_min, s.alpha_max, s.beta_max, s.mu_max, s.airspeed_min, s.airspeed_max)
     }
 
@@ -519,19 +617,67 @@ impl AircraftController {
     /// weights and the airspeed integrator (after a time jump or a gap in the state).
     pub fn reset_filters(&mut self) {
         self.core.reset_filters();
+        self.indi = None;
         self.initialized = false;
     }
 
-    /// Resets filters, compensators, adaptation and the airspeed integrator.
+    /// INDI's surfaces from the filtered rate command the core produced this step.
+    fn indi_surfaces(
+        &mut self,
+        (filter_radps, actuator_radps): (f64, f64),
+        x2: &Vector3<f64>,
+        g2: &nalgebra::Matrix3<f64>,
+        dt: f64,
+    ) -> Vector3<f64> {
+        let st = self.core.status();
+        let nu = st.xc_dot[1] + (st.xc[1] - x2).component_mul(self.core.k(1));
+        let u = self.u_applied;
+        let prev = self.indi.unwrap_or(IndiState { omega_f: *x2, u_act: u, u_f: u });
+        let lp = |w: f64| if dt.is_finite() && dt > 0.0 { 1.0 - (-w * dt).exp() } else { 0.0 };
+        let (a, b) = (lp(filter_radps), lp(actuator_radps));
+        let omega_f = prev.omega_f + (x2 - prev.omega_f) * a;
+        let u_act = prev.u_act + (u - prev.u_act) * b;
+        let u_f = prev.u_f + (u_act - prev.u_f) * a;
+        let omega_dot = if dt > 0.0 && self.indi.is_some() { (omega_f - prev.omega_f) / dt } else { Vector3::zeros() };
+        self.indi = Some(IndiState { omega_f, u_act, u_f });
+        u_f + inverse_or_nan(g2) * (nu - omega_dot)
+    }
+
+    /// Resets filters, compensators, adaptation (θ̂ to 1) and the airspeed integrator.
     pub fn reset(&mut self) {
         self.core.reset();
+        self.indi = None;
         self.airspeed_integral = 0.0;
+        self.theta = Vector3::repeat(1.0);
+        self.last_g2 = None;
         self.initialized = false;
+    }
+
+    /// The control-effectiveness estimate θ̂.
+    pub fn effectiveness(&self) -> &Vector3<f64> {
+        &self.theta
+    }
+
+    /// θ̂ over the last interval (Lyapunov redesign of the last block, see [`AircraftSettings`]):
+    /// θ̂̇ = Γθ (diag(u) g2nᵀ z2 − σθ (θ̂ − 1)), projected onto [θmin, θmax]; frozen with the networks.
+    fn update_effectiveness(&mut self, z2: &Vector3<f64>, dt: f64) {
+        let s = &self.settings;
+        let Some((g2n, u)) = self.last_g2 else { return };
+        if s.effectiveness_gain == 0.0 || self.core.is_frozen() || !(dt.is_finite() && dt > 0.0) {
+            return;
+        }
+        let drive =
+            u.component_mul(&(g2n.transpose() * z2)) - (self.theta - Vector3::repeat(1.0)) * s.effectiveness_sigma;
+        let next = self.theta + drive * (s.effectiveness_gain * dt);
+        if next.iter().all(|v| v.is_finite()) {
+            self.theta = next.map(|v| v.clamp(s.effectiveness_min, s.effectiveness_max));
+        }
     }
 
     /// One control step: `dt` is the time since the previous step (ignored on the first).
     pub fn update(&mut self, m: &Measurement, sp: &Setpoint, dt: f64) -> AircraftOutput {
-        let (cmd, v_cmd, clamped) = self.clamp_setpoint(sp);
+        let (cmd, v_cmd, clamped) = self.clamp_setpoint(sp, m.vt_mps);
+        self.last_airspeed_cmd = v_cmd;
         let mu = sim_bridge::airframe::wind::mu(m.alpha_rad, m.beta_rad, m.phi_rad, m.theta_rad);
         let x1 = Vector3::new(m.alpha_rad, m.beta_rad, mu);
         let x2 = m.omega_b_radps;
@@ -551,16 +697,29 @@ impl AircraftController {
         };
 
         let model = self.nominal_model(m);
-        let bm = BlockModel {
-            f: [model.f1, model.f2],
-            g: [model.g1, model.g2],
-            g_inv: [model.g1_inv, inverse_or_nan(&model.g2)],
-        };
+        if self.initialized && dt_ok {
+            let z2 = self.core.status().z[1];
+            self.update_effectiveness(&z2, dt);
+        }
+        // the last block flies g2 = g2n·diag(θ̂): u = diag(θ̂)⁻¹ g2n⁻¹ v
+        let g2 = model.g2 * nalgebra::Matrix3::from_diagonal(&self.theta);
+        let bm = BlockModel { f: [model.f1, model.f2], g: [model.g1, g2], g_inv: [model.g1_inv, inverse_or_nan(&g2)] };
         let input =
             CfbsInput { x: [x1, x2], yc, yc_dot, nn_input: self.nn_inputs(m, &x1, &x2), u_applied: self.u_applied };
         let step_dt = if self.initialized { dt } else { 0.0 };
         let result = self.core.step(step_dt, &bm, &input);
 
+        let result = match (result, self.settings.inner_loop) {
+            (Ok(_), InnerLoop::Indi { filter_radps, actuator_radps }) => {
+                let u = self.indi_surfaces((filter_radps, actuator_radps), &x2, &g2, step_dt);
+                if u.iter().all(|v| v.is_finite()) {
+                    Ok(u)
+                } else {
+                    Err(StepError::NonFinite { what: "INDI surfaces", block: 1 })
+                }
+            }
+            (r, _) => r,
+        };
         let out = match result {
             Ok(u) => {
                 let lim = &self.settings.surface_limit;
@@ -571,6 +730,7 @@ impl AircraftController {
                     sat[i] = us[i] != u[i];
                 }
                 self.u_applied = us;
+                self.last_g2 = Some((model.g2, us));
                 self.status.u_raw = u;
                 // airspeed hold
                 let e = v_cmd - m.vt_mps;
@@ -608,11 +768,32 @@ impl AircraftController {
         self.status.yc = yc;
         self.status.yc_dot = yc_dot;
         self.status.model = Some(model);
+        self.status.effectiveness = self.theta;
         self.status.output = out;
         self.status.clamped = clamped;
         self.status.faults = self.core.fault_count();
         out
     }
+}
+
+fn check_effectiveness(s: &AircraftSettings) -> Result<(), ConfigError> {
+    let ok = |v: f64| v.is_finite() && v >= 0.0;
+    for (what, v) in [("effectiveness gain", s.effectiveness_gain), ("effectiveness sigma", s.effectiveness_sigma)] {
+        if !ok(v) {
+            return Err(ConfigError::NonPositive { what, value: v });
+        }
+    }
+    if !(s.effectiveness_min > 0.0
+        && s.effectiveness_min <= 1.0
+        && s.effectiveness_max >= 1.0
+        && s.effectiveness_max.is_finite())
+    {
+        return Err(ConfigError::NonPositive {
+            what: "effectiveness bounds (need 0 < min <= 1 <= max)",
+            value: s.effectiveness_min,
+        });
+    }
+    Ok(())
 }
 
 fn inverse_or_nan(g: &nalgebra::Matrix3<f64>) -> nalgebra::Matrix3<f64> {
@@ -629,6 +810,48 @@ mod tests {
 
     fn sp(alpha_deg: f64, mu_rad: f64, v: f64) -> Setpoint {
         Setpoint { alpha_rad: alpha_deg.to_radians(), beta_rad: 0.0, mu_rad, airspeed_mps: v }
+    }
+
+    #[test]
+    fn a_nan_setpoint_channel_keeps_the_last_command_and_never_reaches_the_throttle() {
+        let a = Airframe::f16();
+        let trim = TrimPoint { surfaces: Surfaces::default(), throttle: 0.14 };
+        let mut c = AircraftController::new(AircraftSettings::default(), &a, trim).expect("controller");
+        let m = Measurement {
+            vt_mps: 238.9,
+            alpha_rad: 0.037,
+            beta_rad: 0.0,
+            phi_rad: 0.0,
+            theta_rad: 0.037,
+            omega_b_radps: Vector3::zeros(),
+            alt_m: 3048.0,
+        };
+        let first = c.update(&m, &sp(3.0, 0.2, 250.0), 0.005);
+        assert!(first.throttle.is_finite());
+        let nan = Setpoint { alpha_rad: f64::NAN, beta_rad: 0.0, mu_rad: f64::NAN, airspeed_mps: f64::NAN };
+        for _ in 0..10 {
+            let out = c.update(&m, &nan, 0.005);
+            assert!(!out.fault && out.throttle.is_finite(), "{out:?}");
+            assert!(out.surfaces.to_vector().iter().all(|v| v.is_finite()));
+        }
+        let st = c.status();
+        assert!((st.command[0] - 3f64.to_radians()).abs() < 1e-12 && (st.command[2] - 0.2).abs() < 1e-12);
+        assert_eq!(c.core().fault_count(), 0);
+    }
+
+    #[test]
+    fn a_parameter_write_that_rebuilds_the_networks_keeps_the_adaptation_freeze() {
+        let trim = TrimPoint { surfaces: Surfaces::default(), throttle: 0.14 };
+        let mut c = AircraftController::new(AircraftSettings::default(), &Airframe::f16(), trim).expect("controller");
+        c.set_adaptation_frozen(true);
+        let mut s = *c.settings();
+        s.rbf_width = 2.0; // a layout change: the core is rebuilt
+        c.set_settings(s).expect("valid settings");
+        assert!(c.core().is_frozen(), "a rebuild re-enabled learning");
+        c.set_adaptation_frozen(false);
+        s.rbf_width = 3.0;
+        c.set_settings(s).expect("valid settings");
+        assert!(!c.core().is_frozen());
     }
 
     #[test]

@@ -520,6 +520,11 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
         }
     }
 
+    /// Whether every block's adaptation is paused.
+    pub fn is_frozen(&self) -> bool {
+        self.weights.iter().all(|w| w.is_frozen())
+    }
+
     /// Pauses or resumes adaptation of block `i`. Panics if `i ≥ B`.
     pub fn set_block_frozen(&mut self, i: usize, frozen: bool) {
         self.weights[i].set_frozen(frozen);

@@ -83,6 +83,24 @@ pub struct PidSettings {
 }
 
 impl PidSettings {
+    /// These gains with the settings every controller shares taken from `a`, the controller
+    /// under test's: surface limits, prefilter, envelope and airspeed hold — so a baseline
+    /// tracks the same y_c within the same limits whatever `--params` says.
+    pub fn sharing(mut self, a: &AircraftSettings) -> Self {
+        self.surface_limit = a.surface_limit;
+        self.prefilter = a.prefilter;
+        self.prefilter_tau = a.prefilter_tau;
+        self.alpha_min = a.alpha_min;
+        self.alpha_max = a.alpha_max;
+        self.beta_max = a.beta_max;
+        self.mu_max = a.mu_max;
+        self.airspeed_min = a.airspeed_min;
+        self.airspeed_max = a.airspeed_max;
+        self.airspeed_kp = a.airspeed_kp;
+        self.airspeed_ki = a.airspeed_ki;
+        self
+    }
+
     /// The untuned seed of the search in `examples/tune_pid.rs` (rate P from the surface
     /// effectiveness at the 238.9 m/s, 3048 m trim: about 75, 18 and 6.4 rad/s² per rad).
     pub fn seed() -> Self {

@@ -363,6 +363,42 @@ fn build() -> Vec<ParamDef> {
             |s| s.xcg,
             |s, v| s.xcg = v
         ),
+        p!(
+            "CFBS_TH_GAIN",
+            0.0,
+            1000.0,
+            "",
+            "Control-effectiveness estimation: adaptation gain of the per-surface scale on g2 (0 = off)",
+            |s| s.effectiveness_gain,
+            |s, v| s.effectiveness_gain = v
+        ),
+        p!(
+            "CFBS_TH_MIN",
+            0.05,
+            1.0,
+            "",
+            "Control-effectiveness estimate: lower bound (projection)",
+            |s| s.effectiveness_min,
+            |s, v| s.effectiveness_min = v
+        ),
+        p!(
+            "CFBS_TH_MAX",
+            1.0,
+            20.0,
+            "",
+            "Control-effectiveness estimate: upper bound (projection)",
+            |s| s.effectiveness_max,
+            |s, v| s.effectiveness_max = v
+        ),
+        p!(
+            "CFBS_TH_SIGMA",
+            0.0,
+            100.0,
+            "1/s",
+            "Control-effectiveness estimate: leak towards 1",
+            |s| s.effectiveness_sigma,
+            |s, v| s.effectiveness_sigma = v
+        ),
         p!("SURF_LIM_AIL", 1.0, 30.0, "deg", "Aileron deflection limit", |s| s.surface_limit[0] / D, |s, v| s
             .surface_limit[0] =
             v * D),

@@ -66,6 +66,8 @@ struct Recorder<'a> {
     trace: Trace,
     diverged: bool,
     stop: &'a Notify,
+    scenario: &'a Scenario,
+    scorer: record::Scorer,
 }
 
 impl StepObserver for Recorder<'_> {
@@ -79,7 +81,10 @@ impl StepObserver for Recorder<'_> {
             self.stop.notify_one();
             return;
         }
-        self.trace.rows.push(record::row(truth, core));
+        let mut row = record::row(truth, core);
+        let sp = runner::setpoint_at(self.scenario, truth.time_usec);
+        self.scorer.score(&mut row, [sp.alpha_rad, sp.beta_rad, sp.mu_rad]);
+        self.trace.rows.push(row);
     }
 }
 
@@ -115,6 +120,8 @@ pub async fn fly(
         trace: Trace { name: scenario.name.clone(), surface_limit: limits, rows: Vec::with_capacity(frames as usize) },
         diverged: false,
         stop: &stop_sim,
+        scenario,
+        scorer: record::Scorer::for_plant(&scenario.plant),
     };
     let trim = Command { throttle: trim_point.throttle, surfaces: trim_point.surfaces };
     let started = Instant::now();
@@ -131,8 +138,7 @@ pub async fn fly(
     let wall_s = started.elapsed().as_secs_f64();
     let sim_stats = sim_stats?;
     let link_stats = link_stats?;
-    let mut metrics = runner::metrics(&recorder.trace);
-    metrics.diverged = recorder.diverged;
+    let metrics = runner::metrics(&recorder.trace, recorder.diverged);
     Ok(DemoResult {
         metrics,
         frames: sim_stats.frames,

@@ -148,6 +148,13 @@ const COLUMNS: &[Column] = &[
     Column { name: "throttle", value: |r| r.throttle },
     Column { name: "airspeed_mps", value: |r| r.airspeed_mps },
     Column { name: "saturated", value: |r| flag(r.saturated) },
+    Column { name: "y_ref_alpha_deg", value: |r| r.y_ref[0].to_degrees() },
+    Column { name: "y_ref_beta_deg", value: |r| r.y_ref[1].to_degrees() },
+    Column { name: "y_ref_mu_deg", value: |r| r.y_ref[2].to_degrees() },
+    Column { name: "surface_limited", value: |r| flag(r.surface_limited) },
+    Column { name: "theta_ail", value: |r| r.effectiveness[0] },
+    Column { name: "theta_ele", value: |r| r.effectiveness[1] },
+    Column { name: "theta_rud", value: |r| r.effectiveness[2] },
 ];
 
 /// The CSV column names, in order.
@@ -214,10 +221,10 @@ fn ensure_font() -> Result<(), String> {
         .clone()
 }
 
-const BLUE_C: RGBColor = RGBColor(31, 119, 180);
-const RED_C: RGBColor = RGBColor(214, 39, 40);
-const ORANGE_C: RGBColor = RGBColor(255, 127, 14);
-const GREY_C: RGBColor = RGBColor(120, 120, 120);
+pub(crate) const BLUE_C: RGBColor = RGBColor(31, 119, 180);
+pub(crate) const RED_C: RGBColor = RGBColor(214, 39, 40);
+pub(crate) const ORANGE_C: RGBColor = RGBColor(255, 127, 14);
+pub(crate) const GREY_C: RGBColor = RGBColor(120, 120, 120);
 const GRID_C: RGBColor = RGBColor(232, 232, 232);
 
 const ANGLES: [&str; 3] = ["α", "β", "μ"];
@@ -225,14 +232,17 @@ const ANGLE_NAMES: [&str; 3] = ["angle of attack α", "sideslip angle β", "coni
 const SURFACES: [&str; 3] = ["δa", "δe", "δr"];
 const SURFACE_NAMES: [&str; 3] = ["aileron δa", "elevator δe", "rudder δr"];
 
+/// How a [`Line`] is drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Stroke {
+pub(crate) enum Stroke {
     Solid,
     Dashed,
+    /// One dot per point (a scatter plot).
+    Points,
 }
 
 /// One plotted curve.
-struct Line {
+pub(crate) struct Line {
     label: String,
     color: RGBColor,
     stroke: Stroke,
@@ -241,25 +251,32 @@ struct Line {
 }
 
 impl Line {
-    fn new(label: impl Into<String>, color: RGBColor, stroke: Stroke, width: u32, points: Vec<(f64, f64)>) -> Self {
+    pub(crate) fn new(
+        label: impl Into<String>,
+        color: RGBColor,
+        stroke: Stroke,
+        width: u32,
+        points: Vec<(f64, f64)>,
+    ) -> Self {
         Self { label: label.into(), color, stroke, width, points }
     }
 }
 
 /// One chart of a figure.
-struct Panel {
-    caption: String,
-    y_desc: String,
-    lines: Vec<Line>,
+pub(crate) struct Panel {
+    pub(crate) caption: String,
+    pub(crate) x_desc: String,
+    pub(crate) y_desc: String,
+    pub(crate) lines: Vec<Line>,
 }
 
 /// One PNG: a title over a grid of panels, filled row by row.
-struct Figure {
-    file: &'static str,
-    title: String,
-    size: (u32, u32),
-    grid: (usize, usize),
-    panels: Vec<Panel>,
+pub(crate) struct Figure {
+    pub(crate) file: String,
+    pub(crate) title: String,
+    pub(crate) size: (u32, u32),
+    pub(crate) grid: (usize, usize),
+    pub(crate) panels: Vec<Panel>,
 }
 
 /// `(t, f(row))` for every row.
@@ -287,6 +304,7 @@ pub fn write_plots(trace: &Trace, dir: &Path) -> Result<Vec<PathBuf>, ReportErro
 fn tracking(trace: &Trace) -> Figure {
     let panels = (0..3)
         .map(|i| Panel {
+            x_desc: "t (s)".into(),
             caption: ANGLE_NAMES[i].to_string(),
             y_desc: format!("{} (deg)", ANGLES[i]),
             lines: vec![
@@ -297,7 +315,11 @@ fn tracking(trace: &Trace) -> Figure {
         })
         .collect();
     Figure {
-        file: PLOT_FILES[0], title: title(trace, "tracking of α, β, μ"), size: (1200, 1100), grid: (3, 1), panels
+        file: PLOT_FILES[0].into(),
+        title: title(trace, "tracking of α, β, μ"),
+        size: (1200, 1100),
+        grid: (3, 1),
+        panels,
     }
 }
 
@@ -306,6 +328,7 @@ fn error_delta1(trace: &Trace) -> Figure {
     let mut panels = Vec::with_capacity(6);
     for (i, angle) in ANGLES.iter().enumerate() {
         panels.push(Panel {
+            x_desc: "t (s)".into(),
             caption: format!("tracking error, {} channel", angle),
             y_desc: format!("{} error (deg)", angle),
             lines: vec![Line::new(
@@ -317,13 +340,14 @@ fn error_delta1(trace: &Trace) -> Figure {
             )],
         });
         panels.push(Panel {
+            x_desc: "t (s)".into(),
             caption: format!("unknown function Δ₁, {} channel", angle),
             y_desc: format!("Δ₁ {} (rad/s)", angle),
             lines: vec![Line::new(format!("Δ₁ {}", angle), RED_C, Stroke::Solid, 2, series(trace, |r| r.delta1[i]))],
         });
     }
     Figure {
-        file: PLOT_FILES[1],
+        file: PLOT_FILES[1].into(),
         title: title(trace, "tracking error and unknown function Δ₁"),
         size: (1600, 1100),
         grid: (3, 2),
@@ -335,6 +359,7 @@ fn error_delta1(trace: &Trace) -> Figure {
 fn delta1_estimate(trace: &Trace) -> Figure {
     let panels = (0..3)
         .map(|i| Panel {
+            x_desc: "t (s)".into(),
             caption: format!("RBF approximation of Δ₁, {} channel", ANGLES[i]),
             y_desc: format!("Δ₁ {} (rad/s)", ANGLES[i]),
             lines: vec![
@@ -344,7 +369,7 @@ fn delta1_estimate(trace: &Trace) -> Figure {
         })
         .collect();
     Figure {
-        file: PLOT_FILES[2],
+        file: PLOT_FILES[2].into(),
         title: title(trace, "RBF NN approximation of Δ₁"),
         size: (1200, 1100),
         grid: (3, 1),
@@ -366,11 +391,16 @@ fn surfaces(trace: &Trace) -> Figure {
                 lines.push(Line::new("limit", BLACK, Stroke::Dashed, 1, vec![(t0, limit), (t1, limit)]));
                 lines.push(Line::new("", BLACK, Stroke::Dashed, 1, vec![(t0, -limit), (t1, -limit)]));
             }
-            Panel { caption: SURFACE_NAMES[i].to_string(), y_desc: format!("{} (deg)", SURFACES[i]), lines }
+            Panel {
+                x_desc: "t (s)".into(),
+                caption: SURFACE_NAMES[i].to_string(),
+                y_desc: format!("{} (deg)", SURFACES[i]),
+                lines,
+            }
         })
         .collect();
     Figure {
-        file: PLOT_FILES[3],
+        file: PLOT_FILES[3].into(),
         title: title(trace, "control surface deflections"),
         size: (1200, 1100),
         grid: (3, 1),
@@ -415,8 +445,8 @@ fn finite_runs(points: &[(f64, f64)]) -> impl Iterator<Item = &[(f64, f64)]> {
     points.split(|(x, y)| !(x.is_finite() && y.is_finite())).filter(|run| !run.is_empty())
 }
 
-fn draw_figure(fig: &Figure, dir: &Path) -> Result<PathBuf, ReportError> {
-    let path = dir.join(fig.file);
+pub(crate) fn draw_figure(fig: &Figure, dir: &Path) -> Result<PathBuf, ReportError> {
+    let path = dir.join(&fig.file);
     render(fig, &path).map_err(|e| ReportError::Plot { path: path.clone(), reason: e.to_string() })?;
     Ok(path)
 }
@@ -472,7 +502,7 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Pl
         .build_cartesian_2d(x_range, y_range)?;
     chart
         .configure_mesh()
-        .x_desc("t (s)")
+        .x_desc(panel.x_desc.as_str())
         .y_desc(panel.y_desc.as_str())
         .y_label_formatter(&y_label)
         .label_style((FONT, 15))
@@ -490,6 +520,9 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Pl
             let anno = match line.stroke {
                 Stroke::Solid => chart.draw_series(LineSeries::new(points, style))?,
                 Stroke::Dashed => chart.draw_series(DashedLineSeries::new(points, 10, 6, style))?,
+                Stroke::Points => {
+                    chart.draw_series(points.into_iter().map(|p| Circle::new(p, line.width, style.filled())))?
+                }
             };
             if !labelled {
                 labelled = true;
@@ -497,6 +530,7 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Pl
                 let stroke = line.stroke;
                 anno.label(line.label.as_str()).legend(move |(x, y)| match stroke {
                     Stroke::Solid => PathElement::new(vec![(x, y), (x + 24, y)], style).into_dyn(),
+                    Stroke::Points => Circle::new((x + 12, y), 4, style.filled()).into_dyn(),
                     Stroke::Dashed => DashedPathElement::new(vec![(x, y), (x + 24, y)], 7, 4, style).into_dyn(),
                 });
             }
@@ -541,6 +575,9 @@ mod tests {
                     throttle: 0.6 + s(0.1, 0.1),
                     airspeed_mps: 25.0 + s(0.2, 1.0),
                     saturated: s(0.7, 0.5).abs() > 0.436,
+                    y_ref: [0.05 + s(0.8, 0.037), s(1.1, 0.009), s(0.5, 0.28)],
+                    surface_limited: false,
+                    effectiveness: [1.0; 3],
                 }
             })
             .collect();
@@ -583,9 +620,18 @@ mod tests {
         assert_eq!(lines.len(), 1 + trace.rows.len());
         let header: Vec<&str> = lines[0].split(',').collect();
         assert_eq!(header, csv_header());
-        assert_eq!(header.len(), 40);
-        for name in ["t_s", "alpha_deg", "mu_cmd_deg", "p_degps", "delta1_hat_alpha_radps", "aileron_deg", "saturated"]
-        {
+        assert_eq!(header.len(), 47);
+        for name in [
+            "t_s",
+            "alpha_deg",
+            "mu_cmd_deg",
+            "p_degps",
+            "delta1_hat_alpha_radps",
+            "aileron_deg",
+            "saturated",
+            "y_ref_mu_deg",
+            "theta_ele",
+        ] {
             assert!(header.contains(&name), "{name} missing");
         }
         for line in &lines[1..] {
@@ -603,7 +649,8 @@ mod tests {
         assert_eq!(col("elevator_deg"), r.surfaces[1].to_degrees());
         assert_eq!(col("airspeed_mps"), r.airspeed_mps);
         assert_eq!(col("saturated"), 0.0);
-        let saturated: usize = lines[1..].iter().filter(|l| l.ends_with(",1")).count();
+        let sat_col = header.iter().position(|h| *h == "saturated").expect("saturated column");
+        let saturated: usize = lines[1..].iter().filter(|l| l.split(',').nth(sat_col) == Some("1")).count();
         assert_eq!(saturated, trace.rows.iter().filter(|r| r.saturated).count());
         assert!(saturated > 0);
 

@@ -40,20 +40,54 @@ pub enum Baseline {
     ExactModel,
     /// The PX4-style PID cascade.
     Pid,
+    /// The same CFBS with integral action on z1 instead of the networks (and θ̂ off).
+    NoNnIntegral,
+    /// Incremental NDI on the rates with the same outer loop (networks and θ̂ off).
+    Indi,
+}
+
+/// Bandwidth of the `indi` baseline's gyro and surface low-pass, rad/s.
+pub const INDI_FILTER_RADPS: f64 = 40.0;
+
+/// Integral gains [α, β, μ] of the `no-nn-integral` baseline, 1/s²: k1²/4 per channel at the
+/// defaults' k1 (a critically damped PI outer loop).
+pub fn integral_gains(k1: [f64; 3]) -> [f64; 3] {
+    k1.map(|k| k * k / 4.0)
 }
 
 impl Baseline {
     /// Every baseline, in report order.
-    pub const ALL: [Baseline; 3] = [Baseline::NoNn, Baseline::ExactModel, Baseline::Pid];
+    pub const ALL: [Baseline; 5] =
+        [Baseline::NoNn, Baseline::NoNnIntegral, Baseline::ExactModel, Baseline::Pid, Baseline::Indi];
 
-    /// The name used in reports and on the command line.
+    /// The controller under test and every baseline, in report order.
+    pub const EVERY: [Baseline; 6] =
+        [Baseline::None, Baseline::NoNn, Baseline::NoNnIntegral, Baseline::ExactModel, Baseline::Pid, Baseline::Indi];
+
+    /// The name used in reports and on the command line (`none` for the controller under test).
     pub fn name(&self) -> &'static str {
         match self {
             Baseline::None => "none",
             Baseline::NoNn => "no-nn",
             Baseline::ExactModel => "exact-model",
             Baseline::Pid => "pid",
+            Baseline::NoNnIntegral => "no-nn-integral",
+            Baseline::Indi => "indi",
         }
+    }
+
+    /// The name in campaign files and summaries: `cfbs` for the controller under test, else
+    /// [`Baseline::name`].
+    pub fn label(&self) -> &'static str {
+        match self {
+            Baseline::None => "cfbs",
+            b => b.name(),
+        }
+    }
+
+    /// The baseline a campaign label names (`cfbs` = the controller under test).
+    pub fn from_name(name: &str) -> Option<Baseline> {
+        Baseline::EVERY.into_iter().find(|b| b.label() == name)
     }
 }
 
@@ -88,17 +122,29 @@ impl Channels {
 pub struct Metrics {
     /// RMS of x1 − yc, deg.
     pub rms_deg: Channels,
+    /// RMS of x1 − y_ref against the fixed reference ([`record::Scorer`]), deg: the figure no
+    /// controller setting (prefilter, envelope) can improve by asking for less.
+    pub rms_ref_deg: Channels,
     /// Max |x1 − yc|, deg.
     pub max_abs_deg: Channels,
-    /// Fraction of steps with any surface command at its limit.
+    /// Fraction of steps with a surface command clamped by the controller or a true surface at
+    /// the plant's position or rate limit.
     pub saturation_fraction: f64,
     /// RMS(Δ̂1 − Δ1)/RMS(Δ1) over t ≥ 5 s, channels pooled.
     pub delta1_nrmse: f64,
     /// The same per channel.
     pub delta1_nrmse_channels: Channels,
-    /// The flight left the envelope (or went non-finite) and was stopped.
+    /// The flight departed: it left the envelope (|α| > 45°, |β| > 30°, V < 60 m/s, h < 0, or
+    /// non-finite; the flight is stopped there), or its error against the fixed reference stayed
+    /// beyond [`DEPARTURE_ERROR_DEG`] on a channel for [`DEPARTURE_HOLD_S`] without a break.
     pub diverged: bool,
 }
+
+/// Error bounds [α, β, μ] against the fixed reference beyond which a sustained error is a
+/// departure, deg.
+pub const DEPARTURE_ERROR_DEG: [f64; 3] = [5.0, 5.0, 45.0];
+/// How long an error must stay beyond [`DEPARTURE_ERROR_DEG`] to count as a departure, s.
+pub const DEPARTURE_HOLD_S: f64 = 1.0;
 
 /// A run's metrics and time series.
 #[derive(Debug, Clone)]
@@ -161,19 +207,48 @@ pub fn core_for(
     trim_point: TrimPoint,
 ) -> Result<VehicleCore, RunError> {
     let mut settings = opts.settings;
-    settings.aero_scale = scenario.plant.controller_aero_scale;
+    let plant = &scenario.plant;
+    settings.aero_scale = plant.controller_aero_scale;
+    if let Some(xcg) = plant.controller_xcg {
+        settings.xcg = xcg;
+    }
+    // the nominal model's per-group errors (the overall scale travels in the settings)
+    let mut nominal = airframe.clone().with_aero_scales(plant.controller_aero());
     let flier = match opts.baseline {
-        Baseline::Pid => Flier::Pid(Box::new(PidController::new(opts.pid, trim_point)?)),
+        Baseline::Pid => Flier::Pid(Box::new(PidController::new(opts.pid.sharing(&settings), trim_point)?)),
         b => {
+            if b == Baseline::NoNnIntegral {
+                // NN1 as a pure integrator: ζ ≡ 1 (a huge width), no leak, e = z, so
+                // Ŵ1ᵀζ1 = Σ Ŵ = ki ∫ z1 per channel; NN2 and θ̂ off
+                settings.rbf_width = 1e6;
+                settings.xi1 = [1.0 / crate::control::aircraft::NODES as f64; crate::control::aircraft::NODES];
+                settings.nn1_channel_gain = integral_gains(settings.k1);
+                settings.nn1_channel_sigma = [1.0; 3];
+                settings.sigma1 = 0.0;
+                settings.nn2_channel_gain = [0.0; 3];
+                settings.update_law = crate::control::UpdateLaw::Compensated;
+                settings.nn_input = crate::control::aircraft::NnInput::TrackingError;
+                settings.effectiveness_gain = 0.0;
+            }
+            if b == Baseline::Indi {
+                settings.inner_loop = crate::control::aircraft::InnerLoop::Indi {
+                    filter_radps: INDI_FILTER_RADPS,
+                    actuator_radps: sim_bridge::sim::ActuatorConfig::default().lag_bandwidth_radps.unwrap_or(20.2),
+                };
+                settings.saturation_compensation = false;
+                settings.effectiveness_gain = 0.0;
+            }
             if b == Baseline::ExactModel {
                 settings.aero_scale = 1.0;
+                settings.xcg = sim_bridge::sim::SimConfig::default().xcg_chord;
+                nominal = airframe.clone();
             }
-            Flier::Cfbs(Box::new(AircraftController::new(settings, airframe, trim_point)?))
+            Flier::Cfbs(Box::new(AircraftController::new(settings, &nominal, trim_point)?))
         }
     };
     let config = CoreConfig { nominal_dt_s: scenario.plant.sample_time_s, ..CoreConfig::default() };
     let mut core = VehicleCore::new(flier, trim_point, setpoint_at(scenario, 0), config);
-    if matches!(opts.baseline, Baseline::NoNn | Baseline::ExactModel) {
+    if matches!(opts.baseline, Baseline::NoNn | Baseline::ExactModel | Baseline::Indi) {
         core.set_adaptation_frozen(true);
     }
     Ok(core)
@@ -209,6 +284,7 @@ pub fn run(scenario: &Scenario, airframe: &Airframe, opts: &RunOptions) -> Resul
     let mut seen = sim.observe();
     let mut diverged = false;
     let mut flown = 0;
+    let mut scorer = record::Scorer::for_plant(&scenario.plant);
     for _ in 0..steps {
         let now = sim.observe();
         let t_usec = sim_time_usec(now.t_s);
@@ -217,36 +293,51 @@ pub fn run(scenario: &Scenario, airframe: &Airframe, opts: &RunOptions) -> Resul
             diverged = true;
             break;
         }
-        core.set_setpoint(setpoint_at(scenario, t_usec));
+        let sp = setpoint_at(scenario, t_usec);
+        core.set_setpoint(sp);
         let state = hil_state_quaternion(&seen, t_usec, &origin);
         let (answer, _) = core.on_state(&state, true);
-        trace.rows.push(record::row(&truth, &core));
+        let mut row = record::row(&truth, &core);
+        scorer.score(&mut row, [sp.alpha_rad, sp.beta_rad, sp.mu_rad]);
+        trace.rows.push(row);
         let (surfaces, throttle) = surfaces_from_actuator_controls(&answer, limits).map_err(RunError::Wire)?;
         seen = sim.step(&Command { throttle, surfaces });
         flown += 1;
     }
-    let mut metrics = metrics(&trace);
-    metrics.diverged = diverged;
+    let metrics = metrics(&trace, diverged);
     Ok(RunResult { metrics, trace, steps: flown })
 }
 
-/// The figures of a recorded run (`diverged` is left false).
-pub fn metrics(trace: &Trace) -> Metrics {
+/// The figures of a recorded run; `stopped` = the flight was stopped outside the envelope.
+pub fn metrics(trace: &Trace, stopped: bool) -> Metrics {
     let n = trace.rows.len().max(1) as f64;
     let mut sq = [0.0; 3];
+    let mut sq_ref = [0.0; 3];
     let mut max = [0.0f64; 3];
     let mut sat = 0usize;
     let (mut d_err, mut d_ref, mut m) = ([0.0; 3], [0.0; 3], 0usize);
+    // since when each channel's error against the reference has been beyond its bound
+    let mut beyond_since: [Option<f64>; 3] = [None; 3];
+    let mut departed = stopped;
     for r in &trace.rows {
         for i in 0..3 {
             let mut e = r.x1[i] - r.yc[i];
+            let mut e_ref = r.x1[i] - r.y_ref[i];
             if i == 2 {
                 e = wrap_pi(e);
+                e_ref = wrap_pi(e_ref);
             }
             sq[i] += e * e;
+            sq_ref[i] += e_ref * e_ref;
             max[i] = max[i].max(e.abs());
+            if e_ref.abs() > DEPARTURE_ERROR_DEG[i].to_radians() {
+                let since = *beyond_since[i].get_or_insert(r.t_s);
+                departed |= r.t_s - since >= DEPARTURE_HOLD_S;
+            } else {
+                beyond_since[i] = None;
+            }
         }
-        sat += usize::from(r.saturated);
+        sat += usize::from(r.saturated || r.surface_limited);
         if r.t_s >= 5.0 {
             m += 1;
             for i in 0..3 {
@@ -259,10 +350,11 @@ pub fn metrics(trace: &Trace) -> Metrics {
     let nrmse = |e: f64, r: f64| if m == 0 || r == 0.0 { f64::NAN } else { (e / r).sqrt() };
     Metrics {
         rms_deg: Channels::from(rms),
+        rms_ref_deg: Channels::from(sq_ref.map(|s| (s / n).sqrt().to_degrees())),
         max_abs_deg: Channels::from(max.map(f64::to_degrees)),
         saturation_fraction: sat as f64 / n,
         delta1_nrmse: nrmse(d_err.iter().sum(), d_ref.iter().sum()),
         delta1_nrmse_channels: Channels::from([0, 1, 2].map(|i| nrmse(d_err[i], d_ref[i]))),
-        diverged: false,
+        diverged: departed,
     }
 }

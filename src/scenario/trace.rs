@@ -36,6 +36,12 @@ pub struct TraceRow {
     pub airspeed_mps: f64,
     /// Any surface command hit its limit.
     pub saturated: bool,
+    /// The fixed reference [α, β, μ] at t ([`super::record::Scorer`]), rad.
+    pub y_ref: [f64; 3],
+    /// A true surface sat at its position or rate limit this step.
+    pub surface_limited: bool,
+    /// The controller's control-effectiveness estimate θ̂ [δa, δe, δr] (1 without one).
+    pub effectiveness: [f64; 3],
 }
 
 /// A recorded run.

@@ -105,17 +105,46 @@ fn odd(table: &Table2, beta_deg: f64, alpha_deg: f64) -> f64 {
     }
 }
 
+/// Scales on the aerodynamic build-up: overall, and per coefficient group (a nominal model's
+/// error). 1 everywhere is the data as filed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AeroScale {
+    /// Every coefficient.
+    pub overall: f64,
+    /// The force coefficients' non-control parts (CX, CY, CZ).
+    pub force: f64,
+    /// The moment coefficients' non-control parts (Cl, Cm, Cn).
+    pub moment: f64,
+    /// The control derivatives: every term that depends on a deflection.
+    pub control: f64,
+}
+
+impl Default for AeroScale {
+    fn default() -> Self {
+        AeroScale { overall: 1.0, force: 1.0, moment: 1.0, control: 1.0 }
+    }
+}
+
+impl AeroScale {
+    /// Only an overall scale.
+    pub fn overall(k: f64) -> Self {
+        AeroScale { overall: k, ..AeroScale::default() }
+    }
+}
+
 impl AeroData {
     /// Total coefficients at `input`; `span_m`, `chord_m` and `xcg_ref_chord` come
-    /// from the geometry. Every coefficient is multiplied by `scale` (1 for the
-    /// true aircraft; the controller's nominal model may use another value).
+    /// from the geometry. Every coefficient is multiplied by `scale.overall`, and its force,
+    /// moment and control-derivative parts by the group scales (all 1 for the true aircraft;
+    /// the controller's nominal model may use others). With every group scale at 1 the result
+    /// is bit-identical to the unscaled build-up.
     pub fn coefficients(
         &self,
         input: &AeroInput,
         span_m: f64,
         chord_m: f64,
         xcg_ref_chord: f64,
-        scale: f64,
+        scale: &AeroScale,
     ) -> AeroCoefficients {
         let a = input.alpha_rad.to_degrees();
         let b = input.beta_rad.to_degrees();
@@ -129,31 +158,45 @@ impl AeroData {
         let cq = chord_m * input.q_radps * tvt;
         let dx = xcg_ref_chord - input.xcg_chord;
 
+        // Each coefficient is its full build-up plus (s − 1)·part for a group scale s ≠ 1, so
+        // that at s = 1 nothing changes in the last bit.
+        let (fs, ms, cs) = (scale.force - 1.0, scale.moment - 1.0, scale.control - 1.0);
         let cx = self.cx.eval(el, a) + cq * d.cxq.eval(a);
-        let cy = self.cy_beta_per_deg * b
+        let cy_ctrl = self.cy_aileron * dail + self.cy_rudder * drdr;
+        let mut cy = self.cy_beta_per_deg * b
             + self.cy_aileron * dail
             + self.cy_rudder * drdr
             + b2v * (d.cyr.eval(a) * input.r_radps + d.cyp.eval(a) * input.p_radps);
-        let cz = self.cz0.eval(a) * (1.0 - (b / self.cz_beta_scale_deg).powi(2))
+        let cz_ctrl = self.cz_elevator * (el / self.cz_elevator_norm_deg);
+        let mut cz = self.cz0.eval(a) * (1.0 - (b / self.cz_beta_scale_deg).powi(2))
             + self.cz_elevator * (el / self.cz_elevator_norm_deg)
             + cq * d.czq.eval(a);
-        let cl = odd(&self.cl, b, a)
+        let cl_ctrl = self.dlda.eval(b, a) * dail + self.dldr.eval(b, a) * drdr;
+        let mut cl = odd(&self.cl, b, a)
             + self.dlda.eval(b, a) * dail
             + self.dldr.eval(b, a) * drdr
             + b2v * (d.clr.eval(a) * input.r_radps + d.clp.eval(a) * input.p_radps);
-        let cm = self.cm.eval(el, a) + cq * d.cmq.eval(a) + cz * dx;
-        let cn = odd(&self.cn, b, a)
+        let cm_table = self.cm.eval(el, a);
+        let mut cm_aero = cm_table + cq * d.cmq.eval(a);
+        let cn_ctrl = self.dnda.eval(b, a) * dail + self.dndr.eval(b, a) * drdr;
+        let mut cn_aero = odd(&self.cn, b, a)
             + self.dnda.eval(b, a) * dail
             + self.dndr.eval(b, a) * drdr
-            + b2v * (d.cnr.eval(a) * input.r_radps + d.cnp.eval(a) * input.p_radps)
-            - cy * dx * chord_m / span_m;
-        AeroCoefficients {
-            cx: scale * cx,
-            cy: scale * cy,
-            cz: scale * cz,
-            cl: scale * cl,
-            cm: scale * cm,
-            cn: scale * cn,
+            + b2v * (d.cnr.eval(a) * input.r_radps + d.cnp.eval(a) * input.p_radps);
+        let mut cx = cx;
+        if fs != 0.0 || cs != 0.0 || ms != 0.0 {
+            let cm_ctrl = cm_table - self.cm.eval(0.0, a);
+            cx += fs * cx;
+            cy += fs * (cy - cy_ctrl) + cs * cy_ctrl;
+            cz += fs * (cz - cz_ctrl) + cs * cz_ctrl;
+            cl += ms * (cl - cl_ctrl) + cs * cl_ctrl;
+            cm_aero += ms * (cm_aero - cm_ctrl) + cs * cm_ctrl;
+            cn_aero += ms * (cn_aero - cn_ctrl) + cs * cn_ctrl;
         }
+        // the c.g. offset terms follow the (scaled) forces
+        let cm = cm_aero + cz * dx;
+        let cn = cn_aero - cy * dx * chord_m / span_m;
+        let k = scale.overall;
+        AeroCoefficients { cx: k * cx, cy: k * cy, cz: k * cz, cl: k * cl, cm: k * cm, cn: k * cn }
     }
 }

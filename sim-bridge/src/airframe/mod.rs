@@ -27,7 +27,7 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 
-pub use aero::{AeroCoefficients, AeroData, AeroInput};
+pub use aero::{AeroCoefficients, AeroData, AeroInput, AeroScale};
 pub use atmosphere::{AirData, Atmosphere};
 pub use engine::Engine;
 pub use file::AirframeError;
@@ -197,8 +197,8 @@ pub struct Airframe {
     pub atmosphere: Atmosphere,
     /// c1…c9.
     pub inertia: InertiaCoefficients,
-    /// Every aerodynamic coefficient is multiplied by this (1 = the data as filed).
-    pub aero_scale: f64,
+    /// Scales on the aerodynamic coefficients, overall and per group (1 = the data as filed).
+    pub aero_scale: AeroScale,
 }
 
 impl Airframe {
@@ -212,7 +212,17 @@ impl Airframe {
         atmosphere: Atmosphere,
     ) -> Self {
         let inertia = InertiaCoefficients::new(&mass);
-        Airframe { name, description, mass, geometry, aero, engine, atmosphere, inertia, aero_scale: 1.0 }
+        Airframe {
+            name,
+            description,
+            mass,
+            geometry,
+            aero,
+            engine,
+            atmosphere,
+            inertia,
+            aero_scale: AeroScale::default(),
+        }
     }
 
     /// The bundled F-16 (`params/airframes/f16.toml`, embedded at build time).
@@ -233,6 +243,12 @@ impl Airframe {
     /// The same airframe with every aerodynamic coefficient multiplied by `scale`
     /// (a nominal model with a known error: the paper uses 2, a 100 % error).
     pub fn with_aero_scale(mut self, scale: f64) -> Self {
+        self.aero_scale = AeroScale::overall(scale);
+        self
+    }
+
+    /// The same airframe with the coefficients scaled overall and per group.
+    pub fn with_aero_scales(mut self, scale: AeroScale) -> Self {
         self.aero_scale = scale;
         self
     }
@@ -257,7 +273,7 @@ impl Airframe {
             xcg_chord,
         };
         let g = &self.geometry;
-        self.aero.coefficients(&input, g.span_m, g.chord_m, g.xcg_ref_chord, self.aero_scale)
+        self.aero.coefficients(&input, g.span_m, g.chord_m, g.xcg_ref_chord, &self.aero_scale)
     }
 
     /// Aerodynamic and propulsive loads at a state, surfaces and c.g.

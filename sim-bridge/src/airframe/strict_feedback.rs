@@ -85,7 +85,7 @@ impl Airframe {
         // g2: control effectiveness, per rad of deflection.
         let geo = &self.geometry;
         let ad = &self.aero;
-        let k = self.aero_scale * 180.0 / std::f64::consts::PI;
+        let k = self.aero_scale.overall * self.aero_scale.control * 180.0 / std::f64::consts::PI;
         let qs = loads.air.qbar_pa * geo.wing_area_m2;
         let (qsb, qsc) = (qs * geo.span_m, qs * geo.chord_m);
         let dx = geo.xcg_ref_chord - xcg_chord;
