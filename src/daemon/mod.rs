@@ -448,7 +448,8 @@ fn handle_gcs(
                 Frame::UnsupportedCommand { header, command, target_system, target_component, .. } => {
                     service.unsupported_command(command, target_system, target_component, &header, signed)
                 }
-                Frame::Unknown { .. } | Frame::Invalid { .. } => {}
+                Frame::Invalid { header, raw, .. } => service.handle_undecodable(&header, raw, signed, core),
+                Frame::Unknown { .. } => {}
             }
         },
         &mut codec,

@@ -78,6 +78,28 @@ impl ParamDef {
         Ok(())
     }
 
+    /// The group the parameter belongs to (by its name's prefix), for ground-station displays.
+    pub fn group(&self) -> &'static str {
+        const GROUPS: [(&str, &str); 15] = [
+            ("CFBS_K", "Backstepping gains"),
+            ("CFBS_XI", "Neural networks"),
+            ("CFBS_GAM", "Neural networks"),
+            ("CFBS_SIG", "Neural networks"),
+            ("CFBS_WMAX", "Neural networks"),
+            ("CFBS_RBF", "Neural networks"),
+            ("CFBS_NN", "Neural networks"),
+            ("CFBS_UPDATE", "Neural networks"),
+            ("CFBS_CF", "Command filter"),
+            ("CFBS_SAT", "Command filter"),
+            ("CFBS_PF", "Reference prefilter"),
+            ("SURF", "Surface limits"),
+            ("ENV", "Setpoint envelope"),
+            ("SPD", "Airspeed hold"),
+            ("CFBS", "Nominal model"),
+        ];
+        GROUPS.iter().find(|(prefix, _)| self.name.starts_with(prefix)).map_or("Other", |(_, g)| g)
+    }
+
     /// Sets `v` (table units) in `s` after [`ParamDef::check`].
     pub fn set(&self, s: &mut AircraftSettings, v: f64) -> Result<(), String> {
         self.check(v)?;

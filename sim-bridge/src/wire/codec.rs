@@ -296,20 +296,30 @@ fn candidate(buf: &[u8], at: usize) -> Result<(usize, Frame<'_>), Reject> {
     }
 }
 
+/// The message id and payload of a complete raw frame (MAVLink 1 or 2) whose CRC is good for a
+/// message id this dialect knows, zero-padded to the longest payload (MAVLink 2 truncates trailing
+/// zero bytes). For frames `MavMessage::parse` refuses (an enum value the dialect does not know),
+/// so that a daemon can still read the fields it needs and answer. `None` otherwise.
+pub fn raw_payload(frame: &[u8]) -> Option<(u32, [u8; 255])> {
+    let l = layout(frame).ok()?;
+    if !is_known_id(l.msg_id) || !crc_ok(frame, &l, MavMessage::extra_crc(l.msg_id)) {
+        return None;
+    }
+    let mut p = [0u8; 255];
+    let payload = &frame[l.payload_at..l.crc_at];
+    p[..payload.len()].copy_from_slice(payload);
+    Some((l.msg_id, p))
+}
+
 /// The command number, target system, target component and confirmation of a raw COMMAND_LONG
 /// frame (MAVLink 1 or 2, CRC checked), read from the payload directly, so that a command this
 /// dialect's `MavCmd` does not know (which `MavMessage::parse` refuses with `InvalidEnum`) can
 /// still be answered. `None` if `frame` is not a complete COMMAND_LONG frame with a good CRC.
 pub fn raw_command_long(frame: &[u8]) -> Option<(u16, u8, u8, u8)> {
-    let l = layout(frame).ok()?;
-    if l.msg_id != COMMAND_LONG_DATA::ID || !crc_ok(frame, &l, COMMAND_LONG_DATA::EXTRA_CRC) {
+    let (id, p) = raw_payload(frame)?;
+    if id != COMMAND_LONG_DATA::ID {
         return None;
     }
-    // MAVLink 2 truncates trailing zero bytes: pad back to the full length.
-    let mut p = [0u8; COMMAND_LONG_DATA::ENCODED_LEN];
-    let payload = &frame[l.payload_at..l.crc_at];
-    let n = payload.len().min(p.len());
-    p[..n].copy_from_slice(&payload[..n]);
     // Wire order (sorted by size): param1..param7 (7 × f32), command u16, target_system,
     // target_component, confirmation.
     Some((u16::from_le_bytes([p[28], p[29]]), p[30], p[31], p[32]))

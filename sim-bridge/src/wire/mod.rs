@@ -12,8 +12,8 @@ pub mod hil;
 pub mod truth;
 
 pub use codec::{
-    decode_datagram, decode_frames, encode, encode_signed, frame_is_signed, raw_command_long, signature_valid,
-    CodecStats, Frame, MAX_FRAME_LEN,
+    decode_datagram, decode_frames, encode, encode_signed, frame_is_signed, raw_command_long, raw_payload,
+    signature_valid, CodecStats, Frame, MAX_FRAME_LEN,
 };
 pub use hil::{
     hil_actuator_controls, hil_sensor, hil_state_quaternion, surfaces_from_actuator_controls, vehicle_state, GeoOrigin,
