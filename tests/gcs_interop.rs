@@ -10,7 +10,7 @@ use std::process::{Child, ChildStdout, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use sim_bridge::airframe::Airframe;
 use sim_bridge::hil::{self, HilConfig, Pacing};
@@ -26,12 +26,21 @@ fn python() -> PathBuf {
     p
 }
 
-/// A running `cfbs run`.
+/// A running `cfbs run` (killed if the test ends without [`Daemon::stop`]).
 struct Daemon {
     child: Child,
     vehicle: SocketAddr,
     gcs_port: u16,
-    stdout: std::io::Lines<BufReader<ChildStdout>>,
+    stdout: Option<std::io::Lines<BufReader<ChildStdout>>>,
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
 }
 
 impl Daemon {
@@ -55,7 +64,7 @@ impl Daemon {
                 gcs_port = addr().map(|a| a.port());
             }
         }
-        Daemon { child, vehicle: vehicle.expect("vehicle"), gcs_port: gcs_port.expect("gcs"), stdout }
+        Daemon { child, vehicle: vehicle.expect("vehicle"), gcs_port: gcs_port.expect("gcs"), stdout: Some(stdout) }
     }
 
     /// SIGTERM; returns the exit status and the rest of stdout.
@@ -63,7 +72,8 @@ impl Daemon {
         let ok = Command::new("kill").args(["-TERM", &self.child.id().to_string()]).status().expect("kill");
         assert!(ok.success());
         let status = self.child.wait().expect("wait");
-        (status, self.stdout.map_while(Result::ok).collect())
+        let rest = self.stdout.take().map(|l| l.map_while(Result::ok).collect()).unwrap_or_default();
+        (status, rest)
     }
 }
 
@@ -208,66 +218,257 @@ fn the_daemon_does_not_start_on_a_bad_parameter_file() {
     }
 }
 
+/// A running `mavproxy.py` (MAVProxy 1.8 from the test venv) on the daemon's udpin port, its
+/// console read line by line with the time each line arrived.
+struct MavProxy {
+    child: Child,
+    stdin: Option<std::process::ChildStdin>,
+    lines: std::sync::mpsc::Receiver<(Instant, String)>,
+    console: Vec<String>,
+}
+
+impl MavProxy {
+    fn start(port: u16, state: &Path, args: &[&str]) -> MavProxy {
+        std::fs::create_dir_all(state).expect("state dir");
+        let mavproxy = python().parent().expect("venv bin").join("mavproxy.py");
+        let mut child = Command::new(python())
+            .arg(&mavproxy)
+            .arg(format!("--master=udpout:127.0.0.1:{port}"))
+            .arg(format!("--state-basedir={}", state.display()))
+            .args(args)
+            .env("PYTHONUNBUFFERED", "1")
+            .current_dir(state)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn mavproxy.py");
+        let stdin = child.stdin.take();
+        let (tx, rx) = std::sync::mpsc::channel();
+        let stdout = child.stdout.take().expect("stdout");
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if tx.send((Instant::now(), line)).is_err() {
+                    break;
+                }
+            }
+        });
+        MavProxy { child, stdin, lines: rx, console: Vec::new() }
+    }
+
+    /// Waits for a console line containing `text`; its arrival time.
+    fn wait_for(&mut self, text: &str, timeout: Duration) -> Option<Instant> {
+        let deadline = Instant::now() + timeout;
+        while let Some(left) = deadline.checked_duration_since(Instant::now()) {
+            match self.lines.recv_timeout(left) {
+                Ok((t, l)) => {
+                    let hit = l.contains(text);
+                    self.console.push(l);
+                    if hit {
+                        return Some(t);
+                    }
+                }
+                Err(_) => return None,
+            }
+        }
+        None
+    }
+
+    /// Reads the console for `d`.
+    fn read_for(&mut self, d: Duration) {
+        let _ = self.wait_for("\u{0}never", d);
+    }
+
+    fn send(&mut self, command: &str) {
+        use std::io::Write;
+        self.console.push(format!(">>> {command}"));
+        writeln!(self.stdin.as_mut().expect("stdin"), "{command}").expect("write to mavproxy");
+    }
+
+    /// `exit`, then the whole console.
+    fn exit(mut self) -> Vec<String> {
+        self.send("exit");
+        drop(self.stdin.take());
+        let exited = self.child.wait_timeout_or_kill(Duration::from_secs(10));
+        while let Ok((_, l)) = self.lines.recv_timeout(Duration::from_millis(200)) {
+            self.console.push(l);
+        }
+        assert!(exited.is_some(), "mavproxy.py did not exit:\n{}", self.console.join("\n"));
+        std::mem::take(&mut self.console)
+    }
+}
+
+impl Drop for MavProxy {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+fn shown(console: &[String]) -> String {
+    console.iter().filter(|l| !l.starts_with("Unloading module")).cloned().collect::<Vec<_>>().join("\n")
+}
+
+fn tlog_answered(tlog: &Path) -> String {
+    client(&["tlog", tlog.to_str().expect("utf-8")])
+}
+
 #[test]
-fn mavproxy_fetches_every_parameter_and_sets_one() {
-    use std::io::Write;
+fn mavproxy_fetches_every_parameter_over_the_list_sets_one_and_lists_the_empty_mission() {
     let dir = tempfile::tempdir().expect("tempdir");
     let params = dir.path().join("tuned.toml");
     std::fs::copy(root().join("params/default.toml"), &params).expect("copy defaults");
     let daemon = Daemon::start(&["--params", params.to_str().expect("utf-8 path")]);
-    let mavproxy = python().parent().expect("venv bin").join("mavproxy.py");
     let state = dir.path().join("mavproxy");
-    std::fs::create_dir_all(&state).expect("state dir");
-    let mut child = Command::new(python())
-        .arg(&mavproxy)
-        .arg(format!("--master=udpout:127.0.0.1:{}", daemon.gcs_port))
-        .arg(format!("--state-basedir={}", state.display()))
-        .arg("--cmd=set param_ftp false")
-        .current_dir(&state)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn mavproxy.py");
-    let mut stdin = child.stdin.take().expect("stdin");
-    let (tx, rx) = std::sync::mpsc::channel::<String>();
-    let stdout = child.stdout.take().expect("stdout");
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
+    let mut mp = MavProxy::start(daemon.gcs_port, &state, &["--cmd=set param_ftp false"]);
     let n = table_len();
     // MAVProxy fetches the whole list on connect and saves it as mav.parm.
-    let saved = format!("Saved {n} parameters");
-    let mut seen = Vec::new();
-    let fetched = loop {
-        match rx.recv_timeout(Duration::from_secs(30)) {
-            Ok(l) if l.contains(&saved) => break true,
-            Ok(l) => seen.push(l),
-            Err(_) => break false,
-        }
-    };
-    assert!(fetched, "MAVProxy did not fetch {n} parameters: {seen:?}");
+    let fetched = mp.wait_for(&format!("Saved {n} parameters"), Duration::from_secs(30));
+    assert!(fetched.is_some(), "MAVProxy did not fetch {n} parameters:\n{}", shown(&mp.console));
+    assert!(mp.console.iter().any(|l| l.contains(&format!("Received {n} parameters")) && !l.contains("ftp")));
     let parm = std::fs::read_to_string(state.join("mav.parm")).expect("mav.parm");
     assert_eq!(parm.lines().filter(|l| !l.trim().is_empty()).count(), n);
-    // Then a command on its console: param set, retried by MAVProxy until the echo matches.
-    writeln!(stdin, "param set CFBS_K1_B 11").expect("write to mavproxy");
-    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    // Then console commands: param set (retried by MAVProxy until the echo matches), wp list.
+    mp.send("param set CFBS_K1_B 11");
+    let deadline = Instant::now() + Duration::from_secs(10);
     let mut written = false;
-    while std::time::Instant::now() < deadline && !written {
+    while Instant::now() < deadline && !written {
         written = cfbs::params::load(&params).is_ok_and(|s| s.k1[1] == 11.0);
-        std::thread::sleep(Duration::from_millis(100));
+        mp.read_for(Duration::from_millis(100));
     }
-    let _ = writeln!(stdin, "exit");
-    drop(stdin);
-    if child.wait_timeout_or_kill(Duration::from_secs(10)).is_none() {
-        panic!("mavproxy.py did not exit");
-    }
-    assert!(written, "CFBS_K1_B not written by MAVProxy");
+    mp.send("wp list");
+    let listed = mp.wait_for("Requesting 0 waypoints", Duration::from_secs(5));
+    let console = mp.exit();
+    assert!(written, "CFBS_K1_B not written by MAVProxy:\n{}", shown(&console));
+    assert!(listed.is_some(), "wp list not answered:\n{}", shown(&console));
     assert!(daemon.stop().0.success());
+}
+
+#[test]
+fn mavproxy_fetches_every_parameter_over_ftp_within_a_second_of_the_first_heartbeat() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let params = dir.path().join("tuned.toml");
+    std::fs::write(&params, "CFBS_K1_A = 12.5\n").expect("params");
+    let daemon = Daemon::start(&["--params", params.to_str().expect("utf-8 path")]);
+    let state = dir.path().join("mavproxy");
+    let mut mp = MavProxy::start(daemon.gcs_port, &state, &[]);
+    let n = table_len();
+    let heartbeat = mp.wait_for("Detected vehicle 1:1", Duration::from_secs(30));
+    let fetched = mp.wait_for(&format!("Received {n} parameters (ftp)"), Duration::from_secs(10));
+    let saved = mp.wait_for(&format!("Saved {n} parameters"), Duration::from_secs(5));
+    let console = mp.exit();
+    let (Some(heartbeat), Some(fetched), Some(_)) = (heartbeat, fetched, saved) else {
+        panic!("no FTP parameter download:\n{}", shown(&console));
+    };
+    let took = fetched - heartbeat;
+    println!("MAVProxy: first heartbeat to {n} parameters over FTP: {:.3} s", took.as_secs_f64());
+    // MAVProxy 1.8's param module asks 1 s after the vehicle's first packet (its
+    // `periodic_event(1)`), at the first try: no FTP timeout, no list fallback.
+    assert!(took < Duration::from_millis(1500), "{took:?}:\n{}", shown(&console));
+    assert!(!console.iter().any(|l| l.contains("timed out")), "{}", shown(&console));
+    // The values came through the packed file: mav.parm has every parameter, the tuned one too.
+    let parm = std::fs::read_to_string(state.join("mav.parm")).expect("mav.parm");
+    let values: std::collections::HashMap<&str, f64> = parm
+        .lines()
+        .filter_map(|l| {
+            let mut w = l.split_whitespace();
+            Some((w.next()?, w.next()?.parse().ok()?))
+        })
+        .collect();
+    assert_eq!(values.len(), n);
+    assert_eq!(values["CFBS_K1_A"], 12.5);
+    // The defaults too (param.pck?withdefaults=1): defaults.parm holds the table's defaults.
+    let defaults = std::fs::read_to_string(state.join("defaults.parm")).expect("defaults.parm");
+    let default_k1 = cfbs::params::find("CFBS_K1_A").expect("K1_A").1.default_value();
+    let read = |text: &str, name: &str| {
+        text.lines().find_map(|l| l.strip_prefix(name)?.trim().parse::<f64>().ok()).unwrap_or(f64::NAN)
+    };
+    assert_eq!(read(&defaults, "CFBS_K1_A"), default_k1, "{defaults}");
+    assert_ne!(default_k1, 12.5);
+    assert!(daemon.stop().0.success());
+}
+
+/// The MAVProxy console lines that would alarm a user (issue 14).
+const ALARMS: [&str; 6] = ["fence breach", "timed out", "failed", "unknown", "error", "bad"];
+
+#[test]
+fn a_mavproxy_console_against_a_flying_simulator_shows_only_true_lines() {
+    let seconds: u64 = std::env::var("CFBS_CONSOLE_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let params = dir.path().join("tuned.toml");
+    std::fs::copy(root().join("params/default.toml"), &params).expect("copy defaults");
+    let tlog = dir.path().join("session.tlog");
+    let scenario = root().join("params/scenarios/paper.toml");
+    let daemon = Daemon::start(&[
+        "--params",
+        params.to_str().expect("utf-8"),
+        "--scenario",
+        scenario.to_str().expect("utf-8"),
+        "--tlog",
+        tlog.to_str().expect("utf-8"),
+    ]);
+    let sim = Sim::start(daemon.vehicle);
+    let state = dir.path().join("mavproxy");
+    let start = Instant::now();
+    let mut mp = MavProxy::start(daemon.gcs_port, &state, &[]);
+    let n = table_len();
+    assert!(mp.wait_for(&format!("Saved {n} parameters"), Duration::from_secs(15)).is_some(), "{}", shown(&mp.console));
+    mp.send("param set CFBS_K1_B 11");
+    mp.read_for(Duration::from_secs(2));
+    mp.send("param show CFBS_K1_B");
+    let set = mp.wait_for("CFBS_K1_B        11.0", Duration::from_secs(5));
+    mp.send("wp list");
+    let wp = mp.wait_for("Requesting 0 waypoints", Duration::from_secs(5));
+    mp.send("disarm");
+    let disarmed = mp.wait_for("DISARMED", Duration::from_secs(5));
+    mp.send("arm throttle");
+    let armed = mp.wait_for("ARMED", Duration::from_secs(5));
+    mp.read_for(Duration::from_secs(seconds).saturating_sub(start.elapsed()));
+    let console = mp.exit();
+    drop(sim);
+    assert!(daemon.stop().0.success());
+    let text = shown(&console);
+    println!("MAVProxy console, {seconds} s:\n{text}");
+    assert!(set.is_some(), "param set not echoed");
+    assert!(wp.is_some(), "wp list not answered");
+    assert!(disarmed.is_some() && armed.is_some(), "disarm / arm throttle not answered");
+    assert_eq!(console.iter().filter(|l| l.contains("Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED")).count(), 2);
+    for l in &console {
+        let lower = l.to_lowercase();
+        assert!(!ALARMS.iter().any(|a| lower.contains(a)), "alarm on the console: {l:?}\n{text}");
+    }
+    let answered = tlog_answered(&tlog);
+    println!("{answered}");
+}
+
+#[test]
+fn qgc_connect_sequence_replayed_is_answered_at_the_first_try_with_valid_metadata() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let tlog = dir.path().join("qgc.tlog");
+    let expected = dir.path().join("list.json");
+    params_list_json(&root().join("params/default.toml"), &expected);
+    let daemon = Daemon::start(&["--tlog", tlog.to_str().expect("utf-8")]);
+    let sim = Sim::start(daemon.vehicle);
+    let schemas = root().join("tests/interop/schemas");
+    let out = client(&[
+        "qgc",
+        &daemon.gcs_port.to_string(),
+        expected.to_str().expect("utf-8"),
+        schemas.to_str().expect("utf-8"),
+    ]);
+    println!("{out}");
+    let took: f64 = out
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix("QGC connect: heartbeat to parameters and plan loaded in ")?.split(' ').next()?.parse().ok()
+        })
+        .expect("timing line");
+    assert!(took < 2.0, "{took} s");
+    drop(sim);
+    assert!(daemon.stop().0.success());
+    println!("{}", tlog_answered(&tlog));
 }
 
 fn table_len() -> usize {
