@@ -8,7 +8,9 @@
 //! - [`params`]: the one parameter table (name, default, range, unit, doc) and its TOML files.
 //! - [`scenario`]: scenario programs, the deterministic in-process runner, metrics, reports,
 //!   and `cfbs demo` (the daemon flying sim-bridge over loopback UDP).
-//! - [`daemon`]: the vehicle loop's pure core and its UDP link (tokio).
+//! - [`daemon`]: the vehicle loop's pure core and its UDP link (tokio); `daemon::gcs`, one pure
+//!   handler per ground-station microservice (parameters, commands, telemetry, mission, MAVLink
+//!   FTP, component metadata).
 //! - [`link`]: the daemon's link layer: telemetry logs.
 //! - [`cli`]: the command line (the binary is a thin wrapper).
 //!

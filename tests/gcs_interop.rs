@@ -357,7 +357,8 @@ fn mavproxy_fetches_every_parameter_over_ftp_within_a_second_of_the_first_heartb
     let n = table_len();
     let heartbeat = mp.wait_for("Detected vehicle 1:1", Duration::from_secs(30));
     let fetched = mp.wait_for(&format!("Received {n} parameters (ftp)"), Duration::from_secs(10));
-    let saved = mp.wait_for(&format!("Saved {n} parameters"), Duration::from_secs(5));
+    // mav.parm, then (param.pck?withdefaults=1) defaults.parm.
+    let saved = mp.wait_for(&format!("Saved {n} defaults"), Duration::from_secs(5));
     let console = mp.exit();
     let (Some(heartbeat), Some(fetched), Some(_)) = (heartbeat, fetched, saved) else {
         panic!("no FTP parameter download:\n{}", shown(&console));

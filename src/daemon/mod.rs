@@ -272,7 +272,7 @@ pub async fn run_daemon(
                 if let Some(g) = gcs.as_mut() {
                     g.service.set_link_alive(false);
                     g.service.statustext(MavSeverity::MAV_SEVERITY_CRITICAL, &text);
-                    flush_gcs(g, &mut gcs_sequence, tlog.as_deref_mut(), &mut tlog_failed).await;
+                    flush_gcs(g, None, &mut gcs_sequence, tlog.as_deref_mut(), &mut tlog_failed).await;
                 }
                 continue;
             }
@@ -281,7 +281,7 @@ pub async fn run_daemon(
                     let now = Instant::now();
                     g.link.expire(now);
                     g.service.due(now, core);
-                    flush_gcs(g, &mut gcs_sequence, tlog.as_deref_mut(), &mut tlog_failed).await;
+                    flush_gcs(g, None, &mut gcs_sequence, tlog.as_deref_mut(), &mut tlog_failed).await;
                 }
                 continue;
             }
@@ -290,7 +290,8 @@ pub async fn run_daemon(
                     Ok((n, from)) => {
                         if let Some(g) = gcs.as_mut() {
                             handle_gcs(g, i, &gcs_rx[..n], from, core, tlog.as_deref_mut(), &mut tlog_failed);
-                            flush_gcs(g, &mut gcs_sequence, tlog.as_deref_mut(), &mut tlog_failed).await;
+                            let reply_to = Some((i, from));
+                            flush_gcs(g, reply_to, &mut gcs_sequence, tlog.as_deref_mut(), &mut tlog_failed).await;
                         }
                     }
                     Err(_) => stats.socket_errors += 1,
@@ -402,7 +403,7 @@ pub async fn run_daemon(
                 g.service.statustext(*sev, text);
             }
             if news.is_some() || warning.is_some() {
-                flush_gcs(g, &mut gcs_sequence, tlog.as_deref_mut(), &mut tlog_failed).await;
+                flush_gcs(g, None, &mut gcs_sequence, tlog.as_deref_mut(), &mut tlog_failed).await;
             }
         }
         observer.on_step(truth.as_ref(), core);
@@ -456,9 +457,13 @@ fn handle_gcs(
     );
 }
 
-/// Sends everything the service queued to every ground station (signed if signing is on).
+/// Sends everything the service queued (signed if signing is on) to every ground station; with
+/// `reply_to` (the socket and sender of the datagram just handled), addressed replies
+/// (COMMAND_ACK, MISSION_*, FILE_TRANSFER_PROTOCOL, TIMESYNC: messages with a target system) only
+/// to that sender, as MAVLink routing does, so other ground stations do not take them for theirs.
 async fn flush_gcs(
     g: &mut GroundStations<'_>,
+    reply_to: Option<(usize, SocketAddr)>,
     sequence: &mut u8,
     mut tlog: Option<&mut TlogWriter>,
     tlog_failed: &mut bool,
@@ -483,7 +488,14 @@ async fn flush_gcs(
                 &mut buf,
             ),
         };
-        g.link.broadcast(&buf[..n]).await;
+        let addressed = match &out {
+            Outgoing::Msg(m) => mavlink_core::Message::target_system_id(m).is_some_and(|s| s != 0),
+            Outgoing::UnsupportedAck { .. } => true,
+        };
+        match reply_to {
+            Some((socket, to)) if addressed => g.link.send_to(socket, to, &buf[..n]).await,
+            _ => g.link.broadcast(&buf[..n]).await,
+        }
         if let Some(t) = tlog.as_deref_mut() {
             record(t, unix_us(), &buf[..n], tlog_failed);
         }

@@ -165,6 +165,15 @@ impl GcsLink {
         });
     }
 
+    /// Sends `packet` to `to` on socket `socket` only: a reply to the ground station that asked
+    /// (errors are counted, not returned).
+    pub async fn send_to(&mut self, socket: usize, to: SocketAddr, packet: &[u8]) {
+        let Some((s, _)) = self.sockets.get(socket) else { return };
+        if s.send_to(packet, to).await.is_err() {
+            self.send_errors += 1;
+        }
+    }
+
     /// Sends `packet` to every live peer (errors are counted, not returned).
     pub async fn broadcast(&mut self, packet: &[u8]) {
         for p in &self.peers {
@@ -217,6 +226,13 @@ mod tests {
             let n = s.recv(&mut buf).await.expect("broadcast");
             assert_eq!(&buf[..n], b"telemetry");
         }
+        // A reply goes to the one that asked.
+        link.send_to(i, from, b"reply").await;
+        let n = client.recv(&mut buf).await.expect("reply");
+        assert_eq!(&buf[..n], b"reply");
+        link.broadcast(b"next").await;
+        let n = target.recv(&mut buf).await.expect("broadcast");
+        assert_eq!(&buf[..n], b"next", "the udpout target did not get the reply");
         link.expire(t0 + Duration::from_secs(11));
         assert_eq!(link.peer_count(), 1, "the udpin client timed out, the udpout target stays");
     }

@@ -15,7 +15,7 @@ use crate::params::{self, Apply};
 /// The outcome of a PARAM_SET.
 #[derive(Debug, Clone, PartialEq)]
 pub enum SetOutcome {
-    /// Applied (the value is in force); `persist` is the value to save.
+    /// Applied: the value is in force (and is the one to persist).
     Applied {
         /// Table index.
         index: usize,
