@@ -6,9 +6,12 @@
 //! CalcFileCRC32. Writes are NAKed FileProtected, unknown opcodes UnknownCommand.
 //!
 //! The session is the one the request names (as ArduPilot does; MAVProxy picks its own and
-//! QGroundControl takes the one the ACK returns), so a resent OpenFileRO reopens the same
-//! session. Replies carry the request's sequence number + 1; every request is answered, and a
+//! QGroundControl takes the one the ACK returns), kept per client, so a resent OpenFileRO reopens
+//! the same session; ResetSessions closes the client's own sessions, and a session idle for
+//! [`SESSION_IDLE`] is closed. Replies carry the request's sequence number + 1; every request is answered, and a
 //! resent request gets the same answer again (reads are idempotent).
+
+use std::time::{Duration, Instant};
 
 /// Payload header length.
 pub const HEADER_LEN: usize = 12;
@@ -18,6 +21,8 @@ pub const MAX_DATA: usize = 251 - HEADER_LEN;
 pub const MAX_SESSIONS: usize = 4;
 /// Packets per BurstReadFile request at most (the client asks for the next burst).
 pub const BURST_PACKETS: usize = 32;
+/// A session unused this long is closed (a client that went away without TerminateSession).
+pub const SESSION_IDLE: Duration = Duration::from_secs(30);
 
 /// FTP opcodes.
 pub mod op {
@@ -133,9 +138,15 @@ pub trait Files {
 
 #[derive(Debug, Clone)]
 struct Session {
-    id: u8,
+    /// The client (system, component) and its session id.
+    id: (Client, u8),
     data: Vec<u8>,
+    last_used: Instant,
 }
+
+/// A ground station: (system id, component id). Sessions are per client, so two ground
+/// stations that pick the same session id do not share a file.
+pub type Client = (u8, u8);
 
 /// The FTP server's state: the open sessions.
 #[derive(Debug, Clone, Default)]
@@ -160,10 +171,13 @@ impl FtpServer {
         self.sessions.len()
     }
 
-    /// Answers one request payload: one reply, or several for a burst read.
-    pub fn handle(&mut self, payload: &[u8; 251], files: &dyn Files) -> Vec<[u8; 251]> {
+    /// Answers one request payload from `client` at `now`: one reply, or several for a burst
+    /// read.
+    pub fn handle(&mut self, client: Client, now: Instant, payload: &[u8; 251], files: &dyn Files) -> Vec<[u8; 251]> {
         self.requests += 1;
+        self.sessions.retain(|s| now.duration_since(s.last_used) < SESSION_IDLE);
         let req = Packet::parse(payload);
+        let id = (client, req.session);
         let reply = |opcode: u8, data: Vec<u8>| Packet {
             seq: req.seq.wrapping_add(1),
             session: req.session,
@@ -178,7 +192,7 @@ impl FtpServer {
         let nak = |code: u8| reply(op::NAK, vec![code]);
         let out = match req.opcode {
             op::NONE => ack(Vec::new()),
-            op::TERMINATE_SESSION => match self.sessions.iter().position(|s| s.id == req.session) {
+            op::TERMINATE_SESSION => match self.sessions.iter().position(|s| s.id == id) {
                 Some(i) => {
                     self.sessions.remove(i);
                     ack(Vec::new())
@@ -186,7 +200,7 @@ impl FtpServer {
                 None => nak(err::INVALID_SESSION),
             },
             op::RESET_SESSIONS => {
-                self.sessions.clear();
+                self.sessions.retain(|s| s.id.0 != client);
                 ack(Vec::new())
             }
             op::LIST_DIRECTORY => match files.list(normalise(&req.path())) {
@@ -213,12 +227,12 @@ impl FtpServer {
             op::OPEN_FILE_RO => match files.open(normalise(&req.path())) {
                 None => nak(err::FILE_NOT_FOUND),
                 Some(data) => {
-                    self.sessions.retain(|s| s.id != req.session);
+                    self.sessions.retain(|s| s.id != id);
                     if self.sessions.len() >= MAX_SESSIONS {
                         nak(err::NO_SESSIONS_AVAILABLE)
                     } else {
                         let size = data.len() as u32;
-                        self.sessions.push(Session { id: req.session, data });
+                        self.sessions.push(Session { id, data, last_used: now });
                         let mut r = ack(size.to_le_bytes().to_vec());
                         r.offset = 0;
                         r
@@ -226,9 +240,10 @@ impl FtpServer {
                 }
             },
             op::READ_FILE | op::BURST_READ_FILE => {
-                let Some(s) = self.sessions.iter().find(|s| s.id == req.session) else {
+                let Some(s) = self.sessions.iter_mut().find(|s| s.id == id) else {
                     return vec![nak(err::INVALID_SESSION).encode()];
                 };
+                s.last_used = now;
                 let chunk = match usize::from(req.size) {
                     0 => MAX_DATA,
                     n => n.min(MAX_DATA),
@@ -293,8 +308,10 @@ mod tests {
         p
     }
 
+    const QGC: Client = (255, 190);
+
     fn one(server: &mut FtpServer, req: [u8; 251]) -> Packet {
-        let r = server.handle(&req, &Two);
+        let r = server.handle(QGC, Instant::now(), &req, &Two);
         assert_eq!(r.len(), 1);
         Packet::parse(&r[0])
     }
@@ -306,8 +323,11 @@ mod tests {
         let open = one(&mut s, request(7, 226, op::OPEN_FILE_RO, 0, path, path.len() as u8));
         assert_eq!((open.opcode, open.req_opcode, open.seq, open.session), (op::ACK, op::OPEN_FILE_RO, 8, 226));
         assert_eq!(open.data, 500u32.to_le_bytes());
-        let burst: Vec<Packet> =
-            s.handle(&request(8, 226, op::BURST_READ_FILE, 0, &[], 80), &Two).iter().map(Packet::parse).collect();
+        let burst: Vec<Packet> = s
+            .handle(QGC, Instant::now(), &request(8, 226, op::BURST_READ_FILE, 0, &[], 80), &Two)
+            .iter()
+            .map(Packet::parse)
+            .collect();
         assert_eq!(burst.len(), 7, "500 bytes in 80-byte packets");
         let mut file = Vec::new();
         for (i, p) in burst.iter().enumerate() {
@@ -349,5 +369,12 @@ mod tests {
         assert_eq!(one(&mut s, request(2, 0, op::OPEN_FILE_RO, 0, b"@PARAM/param.pck", 16)).opcode, op::ACK);
         let full = one(&mut s, request(3, 9, op::OPEN_FILE_RO, 0, b"@PARAM/param.pck", 16));
         assert_eq!((full.opcode, full.data[0]), (op::NAK, err::NO_SESSIONS_AVAILABLE));
+        // Another client's session 0 is its own; idle sessions close.
+        let other = s.handle((255, 230), Instant::now(), &request(1, 0, op::READ_FILE, 0, &[], 80), &Two);
+        assert_eq!(Packet::parse(&other[0]).data, [err::INVALID_SESSION]);
+        let later = Instant::now() + SESSION_IDLE;
+        let open = s.handle((255, 230), later, &request(2, 0, op::OPEN_FILE_RO, 0, b"@PARAM/param.pck", 16), &Two);
+        assert_eq!(Packet::parse(&open[0]).opcode, op::ACK);
+        assert_eq!(s.open_sessions(), 1);
     }
 }

@@ -395,7 +395,8 @@ impl Gcs {
             {
                 self.stats.ftp += 1;
                 let files = VehicleFiles { metadata: &self.metadata, settings: parameters::settings_of(core) };
-                let replies = self.ftp.handle(&m.payload, &files);
+                let client = (header.system_id as u8, header.component_id);
+                let replies = self.ftp.handle(client, now, &m.payload, &files);
                 for payload in replies {
                     self.push(MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
                         target_network: 0,
