@@ -347,7 +347,7 @@ fn mavproxy_fetches_every_parameter_over_the_list_sets_one_and_lists_the_empty_m
 }
 
 #[test]
-fn mavproxy_fetches_every_parameter_over_ftp_within_a_second_of_the_first_heartbeat() {
+fn mavproxy_fetches_every_parameter_over_ftp_at_the_first_try_about_a_second_after_the_first_heartbeat() {
     let dir = tempfile::tempdir().expect("tempdir");
     let params = dir.path().join("tuned.toml");
     std::fs::write(&params, "CFBS_K1_A = 12.5\n").expect("params");
