@@ -10,7 +10,9 @@
 //!   and `cfbs demo` (the daemon flying sim-bridge over loopback UDP).
 //! - [`campaign`]: many scenario runs (grids and Monte Carlo draws over the plant) on all
 //!   cores, sharded for clusters, merged, summarised per controller.
-//! - [`daemon`]: the vehicle loop's pure core and its UDP link (tokio).
+//! - [`daemon`]: the vehicle loop's pure core and its UDP link (tokio); `daemon::gcs`, one pure
+//!   handler per ground-station microservice (parameters, commands, telemetry, mission, MAVLink
+//!   FTP, component metadata).
 //! - [`link`]: the daemon's link layer: telemetry logs.
 //! - [`cli`]: the command line (the binary is a thin wrapper).
 //!
