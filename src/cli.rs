@@ -9,7 +9,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use crate::control::aircraft::AircraftSettings;
 use crate::daemon::gcs::{Gcs, GcsConfig};
-use crate::daemon::{run_daemon, GroundStations, LinkConfig, LinkError, NoObserver};
+use crate::daemon::{Daemon, GroundStations, LinkConfig, LinkError};
 use crate::link::{signing, EndpointSpec, GcsLink, TlogError, TlogWriter};
 use crate::params::{self, ParamError};
 use crate::scenario::demo::{self, DemoError};
@@ -33,7 +33,8 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Cmd {
     /// The daemon: serve the vehicle link (HIL_STATE_QUATERNION in, HIL_ACTUATOR_CONTROLS out)
-    /// until SIGINT/SIGTERM.
+    /// until SIGINT/SIGTERM (graceful: counters printed, tlog flushed). SIGHUP and SIGUSR1
+    /// reload nothing: they are logged, the tlog is flushed to disk, and the daemon flies on.
     Run {
         /// Controller parameter file (default: the built-in defaults = params/default.toml).
         #[arg(long)]
@@ -41,6 +42,10 @@ pub enum Cmd {
         /// Vehicle (simulator) link: the UDP address to bind.
         #[arg(long, default_value = "0.0.0.0:14560")]
         vehicle: SocketAddr,
+        /// Answer only the simulator at this address (default: lock to the first sender; another
+        /// may take over after the link timeout).
+        #[arg(long, value_name = "ADDR")]
+        vehicle_peer: Option<SocketAddr>,
         /// Write every packet in and out to this .tlog.
         #[arg(long)]
         tlog: Option<PathBuf>,
@@ -282,7 +287,7 @@ fn summary_line(name: &str, m: &Metrics) -> String {
 /// Runs one command, writing its output to `out`.
 pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
     match cli.command {
-        Cmd::Run { params, vehicle, tlog, scenario, set, gcs, signing_key, allow_unsigned_reads } => {
+        Cmd::Run { params, vehicle, vehicle_peer, tlog, scenario, set, gcs, signing_key, allow_unsigned_reads } => {
             let settings = settings_from(&params, &set)?;
             let scenario = scenario.as_deref().map(Scenario::load).transpose()?;
             let key = signing_key.as_deref().map(signing::load_key).transpose()?;
@@ -291,7 +296,7 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
             } else {
                 gcs
             };
-            let run = RunArgs { settings, params_file: params, vehicle, gcs, key, allow_unsigned_reads };
+            let run = RunArgs { settings, params_file: params, vehicle, vehicle_peer, gcs, key, allow_unsigned_reads };
             cmd_run(run, tlog.as_deref(), scenario, out)?;
         }
         Cmd::Demo { scenario, params, set, realtime, json, out: dir } => {
@@ -432,17 +437,25 @@ fn runtime() -> std::io::Result<tokio::runtime::Runtime> {
     tokio::runtime::Builder::new_current_thread().enable_all().build()
 }
 
-/// Resolves on SIGINT or SIGTERM.
-async fn shutdown_signal() {
+/// Resolves on SIGINT or SIGTERM. SIGHUP and SIGUSR1 are logged and notify `flush` (the tlog is
+/// synced to disk), the daemon flies on: nothing is reloaded.
+async fn shutdown_signal(flush: &tokio::sync::Notify) {
     #[cfg(unix)]
     {
         use tokio::signal::unix::{signal, SignalKind};
-        if let Ok(mut term) = signal(SignalKind::terminate()) {
-            tokio::select! {
-                _ = tokio::signal::ctrl_c() => {}
-                _ = term.recv() => {}
+        let (term, hup, usr1) =
+            (signal(SignalKind::terminate()), signal(SignalKind::hangup()), signal(SignalKind::user_defined1()));
+        if let (Ok(mut term), Ok(mut hup), Ok(mut usr1)) = (term, hup, usr1) {
+            loop {
+                let name = tokio::select! {
+                    _ = tokio::signal::ctrl_c() => return,
+                    _ = term.recv() => return,
+                    _ = hup.recv() => "SIGHUP",
+                    _ = usr1.recv() => "SIGUSR1",
+                };
+                tracing::warn!("{name}: nothing to reload; tlog flushed, flying on (SIGINT/SIGTERM stop)");
+                flush.notify_one();
             }
-            return;
         }
     }
     let _ = tokio::signal::ctrl_c().await;
@@ -453,6 +466,7 @@ struct RunArgs {
     settings: AircraftSettings,
     params_file: Option<PathBuf>,
     vehicle: SocketAddr,
+    vehicle_peer: Option<SocketAddr>,
     gcs: Vec<EndpointSpec>,
     key: Option<[u8; 32]>,
     allow_unsigned_reads: bool,
@@ -474,10 +488,12 @@ fn cmd_run(
     let opts = RunOptions { settings: args.settings, pid: Default::default(), baseline: Baseline::None };
     let mut core = runner::core_for(&plan, &airframe, &opts, trim_point)?;
     let mut tlog = tlog.map(TlogWriter::create).transpose()?;
-    let config = LinkConfig { program: scenario, ..LinkConfig::default() };
+    let config = LinkConfig { program: scenario, peer: args.vehicle_peer, ..LinkConfig::default() };
     let rt = runtime()?;
     let stats = rt.block_on(async {
-        let socket = tokio::net::UdpSocket::bind(args.vehicle).await?;
+        let socket = tokio::net::UdpSocket::bind(args.vehicle)
+            .await
+            .map_err(|e| std::io::Error::new(e.kind(), format!("vehicle link: cannot bind {}: {e}", args.vehicle)))?;
         writeln!(out, "cfbs: vehicle link on {}", socket.local_addr()?)?;
         let now = std::time::Instant::now();
         let mut link = GcsLink::bind(&args.gcs, now).await?;
@@ -496,16 +512,25 @@ fn cmd_run(
         );
         let gcs =
             GroundStations { link: &mut link, service: &mut service, signing: args.key.map(signing::signing_data) };
-        let stats =
-            run_daemon(&socket, Some(gcs), &mut core, &config, tlog.as_mut(), &mut NoObserver, shutdown_signal())
-                .await?;
+        let flush = tokio::sync::Notify::new();
+        let mut daemon = Daemon::new(&socket, &mut core, &config).with_ground_stations(gcs).with_flush_requests(&flush);
+        if let Some(t) = tlog.as_mut() {
+            daemon = daemon.with_tlog(t);
+        }
+        let stats = daemon.run(shutdown_signal(&flush)).await?;
         Ok::<_, CliError>((stats, *service.stats()))
     })?;
     let (stats, gcs) = stats;
     writeln!(
         out,
         "cfbs: {} states answered, {} time resets, {} bad states, {} link losses; answer latency p50 {:.0} µs p99 {:.0} µs",
-        stats.answers, stats.core.time_resets, stats.core.bad_states, stats.link_losses, stats.latency_us_p50, stats.latency_us_p99
+        stats.answers, stats.core.time_resets, stats.core.bad_states, stats.core.link_losses, stats.latency_us_p50, stats.latency_us_p99
+    )?;
+    let c = &stats.core;
+    writeln!(
+        out,
+        "cfbs: link guard: {} stale dropped, {} repeats, {} implausible, {} held, {} trimmed, {} foreign datagrams; ground stations: {} rate-limited, {} bad signatures",
+        c.stale, c.repeats, c.implausible, c.held, c.trimmed, c.foreign, stats.gcs_rate_limited, stats.gcs_bad_signatures
     )?;
     writeln!(
         out,

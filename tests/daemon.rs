@@ -171,8 +171,14 @@ async fn a_simulator_killed_and_restarted_mid_flight_is_survived() {
     };
     let (flights, stats) = tokio::join!(sims, serve(&socket, &mut core, &stop));
     assert_eq!((flights[0].0.frames, flights[1].0.frames, flights[2].0.frames), (300, 300, 800));
-    assert_eq!(stats.link_losses, 1, "{stats:?}");
-    assert_eq!(stats.core.time_resets, 1, "{stats:?}");
+    // Flight 1 comes after a link loss (300 ms), from an older time: taken, a reset. Flight 2
+    // comes from a new port only 20 ms after flight 1 died: the link is locked to flight 1's
+    // port, so flight 2's first states are ignored (foreign) until the link times out; then it
+    // takes over — again from an older time, a reset.
+    assert_eq!(stats.core.link_losses, 2, "{stats:?}");
+    assert_eq!(stats.core.time_resets, 2, "{stats:?}");
+    assert!(stats.core.foreign >= 1, "{stats:?}");
+    assert_eq!(stats.core.stale, 0, "{stats:?}");
     // Each kill may land with one more state in flight.
     assert!((1400..=1402).contains(&stats.answers), "{stats:?}");
     assert_eq!(stats.core.bad_states, 0, "{stats:?}");

@@ -63,7 +63,17 @@ impl Daemon {
         let ok = Command::new("kill").args(["-TERM", &self.child.id().to_string()]).status().expect("kill");
         assert!(ok.success());
         let status = self.child.wait().expect("wait");
-        (status, self.stdout.map_while(Result::ok).collect())
+        (status, self.stdout.by_ref().map_while(Result::ok).collect())
+    }
+}
+
+impl Drop for Daemon {
+    /// A failed test does not leave its daemon behind (holding the test's stderr open).
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
     }
 }
 

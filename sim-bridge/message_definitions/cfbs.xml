@@ -29,6 +29,9 @@
       <entry value="16" name="CFBS_STATUS_FLAGS_SETPOINT_CLAMPED">
         <description>The last setpoint was clamped to the flight envelope.</description>
       </entry>
+      <entry value="32" name="CFBS_STATUS_FLAGS_STATE_REFUSED">
+        <description>The link guard refused the last vehicle state (not decodable or implausible): the last good command is held, then the trim.</description>
+      </entry>
     </enum>
     <enum name="CFBS_SATURATION_FLAGS" bitmask="true">
       <description>Surfaces at their position limits, bits of CFBS_STATUS.saturated.</description>
@@ -75,7 +78,13 @@
       <field type="float[3]" name="surfaces" units="rad">Surface commands [aileron, elevator, rudder] after the limits.</field>
       <field type="float" name="throttle">Throttle command, 0..1.</field>
       <field type="uint8_t" name="saturated" display="bitmask">Surfaces at their limits (CFBS_SATURATION_FLAGS): bit 0 aileron, bit 1 elevator, bit 2 rudder.</field>
-      <field type="uint8_t" name="flags" display="bitmask">Controller state (CFBS_STATUS_FLAGS): bit 0 engaged, bit 1 vehicle link alive, bit 2 fault (trim output), bit 3 adaptation paused, bit 4 setpoint clamped.</field>
+      <field type="uint8_t" name="flags" display="bitmask">Controller state (CFBS_STATUS_FLAGS): bit 0 engaged, bit 1 vehicle link alive, bit 2 fault (trim output), bit 3 adaptation paused, bit 4 setpoint clamped, bit 5 state refused by the link guard.</field>
+      <extensions/>
+      <field type="uint32_t" name="stale_states">Vehicle states dropped as older than the newest accepted one (late or reordered), since start.</field>
+      <field type="uint32_t" name="refused_states">Vehicle states refused by the link guard (not decodable or implausible), since start.</field>
+      <field type="uint32_t" name="time_resets">Sim-time gaps and jumps that reset the filters, since start.</field>
+      <field type="uint32_t" name="foreign_datagrams">Datagrams on the vehicle port from other senders than the locked simulator (ignored), since start.</field>
+      <field type="uint32_t" name="link_losses">Times the vehicle link was declared lost, since start.</field>
     </message>
     <message id="52002" name="CFBS_SIM_TRUTH">
       <description>Simulator ground truth, sent beside HIL_STATE_QUATERNION. The "now" fields describe the aircraft at time_usec; the derivative and disturbance fields describe the state sent in the accompanying HIL_STATE_QUATERNION (sim time state_time_usec), which lags time_usec when the simulator delays the state.</description>

@@ -17,7 +17,7 @@ use sim_bridge::wire::{decode_datagram, encode, hil_actuator_controls, surfaces_
 
 /// The endpoint's default normalisation of the controls: ±25°.
 fn limits() -> [f64; 3] {
-    [25f64.to_radians(); 3]
+    sim_bridge::wire::SURFACE_SCALE_RAD
 }
 
 fn plant() -> (Simulator, Command) {

@@ -62,7 +62,12 @@ fn status_msg() -> MavMessage {
         surfaces: a(0.5),
         throttle: 0.6,
         saturated: 0b101,
-        flags: 0b1_0011,
+        flags: 0b10_0011,
+        stale_states: 7,
+        refused_states: 1,
+        time_resets: 2,
+        foreign_datagrams: 70_000,
+        link_losses: 3,
     })
 }
 
@@ -127,7 +132,8 @@ fn cfbs_messages_round_trip_with_values() {
         assert_eq!(got[0].1, msg);
     }
     const { assert!(CFBS_STATUS_DATA::ENCODED_LEN <= 255) };
-    assert_eq!(CFBS_STATUS_DATA::ENCODED_LEN, 190);
+    // 190 bytes, then five uint32 link counters as MAVLink 2 extensions
+    assert_eq!(CFBS_STATUS_DATA::ENCODED_LEN, 210);
     assert_eq!(CFBS_SIM_TRUTH_DATA::ENCODED_LEN, 109);
     assert_eq!(CFBS_SETPOINT_DATA::ENCODED_LEN, 22);
     assert_eq!((CFBS_SETPOINT_DATA::ID, CFBS_STATUS_DATA::ID, CFBS_SIM_TRUTH_DATA::ID), (52000, 52001, 52002));

@@ -6,8 +6,8 @@
 //! A plain struct: [`AircraftController::update`] takes the measurement, the
 //! setpoint and dt and returns the surfaces and throttle; [`AircraftStatus`] is the
 //! snapshot for logging. No I/O, no clock, no allocation per step. A non-finite
-//! result resets the adaptation and commands trim, loudly (a `tracing` error and
-//! [`AircraftOutput::fault`]).
+//! result resets the filters (the weights learnt up to the last good step are kept) and
+//! commands trim, loudly (a `tracing` error and [`AircraftOutput::fault`]).
 //!
 //! The RBF networks have [`NODES`] nodes each (the paper's 8); their inputs are
 //! either the paper's tracking errors or the normalised flight state [α, β, V]
@@ -595,8 +595,9 @@ impl AircraftController {
                 self.status.output
             }
             Err(e) => {
-                tracing::error!(error = ?e, "non-finite controller output: adaptation reset, commanding trim");
-                self.reset();
+                // The core kept the weights of the last good step; only the filters restart.
+                tracing::error!(error = ?e, "non-finite controller output: filters reset, commanding trim");
+                self.reset_filters();
                 self.u_applied = self.trim.surfaces.to_vector();
                 self.trim_output()
             }

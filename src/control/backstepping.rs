@@ -51,9 +51,10 @@
 //!
 //! # Non-finite guard
 //! If anything computed in a step is non-finite (NaN in the model, the state, the network
-//! inputs, …), the controller resets filters, compensators and weights, counts a fault
+//! inputs, …), the controller resets filters and compensators, puts back the weights learnt
+//! up to the last good step (they are zeroed only if those are not finite), counts a fault
 //! and returns [`StepError::NonFinite`]; the caller commands trim. The next finite step
-//! starts afresh as a first step.
+//! starts afresh as a first step. A fault never wipes what was learnt.
 
 use nalgebra::{SMatrix, SVector};
 
@@ -279,13 +280,17 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
     /// value next step in `u_applied`). See the module docs for the ordering.
     ///
     /// # Errors
-    /// [`StepError::InvalidDt`] (state untouched) or [`StepError::NonFinite`] (state reset).
+    /// [`StepError::InvalidDt`] (state untouched) or [`StepError::NonFinite`] (filters reset,
+    /// weights of the last good step kept).
     pub fn step(
         &mut self,
         dt: f64,
         model: &BlockModel<B, N>,
         input: &CfbsInput<B, N, I>,
     ) -> Result<SVector<f64, N>, StepError> {
+        // The weights of the last good step, put back if this one faults (a copy of fixed-size
+        // matrices: no allocation).
+        let kept = self.weights;
         if self.initialized {
             if !(dt.is_finite() && dt >= 0.0) {
                 return Err(StepError::InvalidDt { dt });
@@ -335,7 +340,13 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
 
         if let Some((what, block)) = first_non_finite(&s) {
             self.faults += 1;
-            self.reset();
+            self.reset_filters();
+            self.status = CfbsStatus::default();
+            if kept.iter().all(|w| w.weights().iter().all(|v| v.is_finite())) {
+                self.weights = kept;
+            } else {
+                self.weights.iter_mut().for_each(Adaptation::reset);
+            }
             return Err(StepError::NonFinite { what, block });
         }
 
@@ -884,13 +895,15 @@ mod tests {
             c.step(0.005, &model(&x), &input_at(x, k as f64 * 0.005)).expect("finite");
         }
         assert!(c.status().w_norm[0] > 0.0 && c.status().xi[0].norm() > 0.0);
+        let kept = c.clone();
         let mut bad = model(&x);
         bad.f[0][1] = f64::NAN;
         let err = c.step(0.005, &bad, &input_at(x, 0.25)).expect_err("NaN must trip the guard");
         assert!(matches!(err, StepError::NonFinite { block: 0, .. }), "{err}");
         assert_eq!(c.fault_count(), 1);
         assert!(!c.is_initialized());
-        assert_eq!(c.weights(0).norm() + c.weights(1).norm(), 0.0);
+        assert_eq!(*c.weights(0), *kept.weights(0), "the weights learnt so far are kept");
+        assert!(c.weights(0).norm() > 0.0);
         assert_eq!(*c.status(), CfbsStatus::default());
         let u = c.step(0.005, &model(&x), &input_at(x, 0.255)).expect("recovers");
         assert!(u.iter().all(|v| v.is_finite()));

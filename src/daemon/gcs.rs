@@ -191,6 +191,11 @@ impl Gcs {
         }
     }
 
+    /// Unsigned traffic may still be admitted (signing off, or unsigned reads allowed).
+    pub fn allows_unsigned_reads(&self) -> bool {
+        !self.config.signing || self.config.allow_unsigned_reads
+    }
+
     /// Our (system, component).
     pub fn identity(&self) -> (u8, u8) {
         (self.config.system_id, self.config.component_id)
@@ -292,7 +297,7 @@ impl Gcs {
                 current_battery: -1,
                 drop_rate_comm: 0,
                 errors_comm: 0,
-                errors_count1: core.stats().bad_states.min(u64::from(u16::MAX)) as u16,
+                errors_count1: (core.stats().bad_states + core.stats().implausible).min(u64::from(u16::MAX)) as u16,
                 errors_count2: core.stats().time_resets.min(u64::from(u16::MAX)) as u16,
                 errors_count3: core.stats().faults.min(u64::from(u16::MAX)) as u16,
                 errors_count4: 0,
@@ -708,9 +713,19 @@ pub fn status_message(core: &VehicleCore, time_usec: u64, link_alive: bool) -> C
     if core.clamped() {
         flags |= 16;
     }
+    if core.holding() {
+        flags |= 32;
+    }
     let saturated = out.saturated.iter().enumerate().fold(0u8, |a, (i, s)| a | (u8::from(*s) << i));
+    let n = core.stats();
+    let c32 = |v: u64| v.min(u64::from(u32::MAX)) as u32;
     let mut m = CFBS_STATUS_DATA {
         time_usec,
+        stale_states: c32(n.stale),
+        refused_states: c32(n.bad_states + n.implausible),
+        time_resets: c32(n.time_resets),
+        foreign_datagrams: c32(n.foreign),
+        link_losses: c32(n.link_losses),
         surfaces: f(&out.surfaces.to_vector()),
         throttle: out.throttle as f32,
         saturated,

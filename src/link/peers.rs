@@ -2,8 +2,14 @@
 //!
 //! - `udpout:<host:port>`: we send to a fixed address (where QGroundControl and MAVProxy
 //!   listen, 127.0.0.1:14550 by default) from an ephemeral port, and take replies on it.
-//! - `udpin:<addr:port>`: we listen (0.0.0.0:14551 by default); every sender becomes a peer
-//!   until it has been silent for the peer timeout.
+//! - `udpin:<addr:port>`: we listen (0.0.0.0:14551 by default); a sender becomes a peer only
+//!   once the daemon has seen a valid frame from it (valid CRC; valid signature when signing is
+//!   on — see [`GcsLink::seen`]), until it has been silent for the peer timeout. A spray of junk
+//!   from many ports therefore never enters the table; an untrusted (unsigned) peer never pushes
+//!   a trusted one out.
+//!
+//! Every datagram first passes a per-source rate limit ([`GcsLink::allow`]): a token bucket per
+//! peer, and one shared by all senders that are not peers.
 //!
 //! Everything we send to ground stations goes to every live peer of every endpoint, so several
 //! ground stations see the same vehicle at once.
@@ -67,20 +73,59 @@ struct Peer {
     addr: SocketAddr,
     last_seen: Instant,
     permanent: bool,
+    /// Signed (or signing off): never evicted by an untrusted peer.
+    trusted: bool,
+    bucket: Bucket,
 }
+
+/// A token bucket: `rate` datagrams per second, bursts of `burst`.
+#[derive(Debug, Clone, Copy)]
+struct Bucket {
+    tokens: f64,
+    at: Instant,
+}
+
+impl Bucket {
+    fn full(now: Instant, burst: f64) -> Self {
+        Bucket { tokens: burst, at: now }
+    }
+
+    fn take(&mut self, now: Instant, rate: f64, burst: f64) -> bool {
+        let dt = now.saturating_duration_since(self.at).as_secs_f64();
+        self.tokens = (self.tokens + dt * rate).min(burst);
+        self.at = now;
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// Datagrams per second a peer may send (bursts of [`PEER_BURST`]).
+pub const PEER_RATE: f64 = 2000.0;
+/// Burst of a peer.
+pub const PEER_BURST: f64 = 500.0;
+/// Datagrams per second all non-peers together may send (bursts of [`STRANGER_BURST`]).
+pub const STRANGER_RATE: f64 = 2000.0;
+/// Burst of all non-peers together.
+pub const STRANGER_BURST: f64 = 200.0;
 
 /// The bound ground-station sockets and their peers.
 #[derive(Debug)]
 pub struct GcsLink {
     sockets: Vec<(UdpSocket, EndpointSpec)>,
     peers: Vec<Peer>,
+    strangers: Bucket,
     /// Peers silent this long are dropped (udpout targets never are).
     pub peer_timeout: Duration,
     /// Send errors so far (the link carries on).
     pub send_errors: u64,
 }
 
-/// Most peers kept at once; a new one beyond that replaces the longest silent.
+/// Most peers kept at once; a new one beyond that replaces the longest silent peer it may
+/// replace (an untrusted one never replaces a trusted one).
 pub const MAX_PEERS: usize = 32;
 
 impl GcsLink {
@@ -89,19 +134,35 @@ impl GcsLink {
         let mut sockets = Vec::with_capacity(specs.len());
         let mut peers = Vec::new();
         for spec in specs {
+            let named = |e: std::io::Error, addr: &SocketAddr| {
+                std::io::Error::new(e.kind(), format!("ground station {spec}: cannot bind {addr}: {e}"))
+            };
             let socket = match spec {
                 EndpointSpec::UdpOut(target) => {
                     let local: SocketAddr =
                         if target.is_ipv4() { ([0, 0, 0, 0], 0).into() } else { ([0u16; 8], 0).into() };
-                    let s = UdpSocket::bind(local).await?;
-                    peers.push(Peer { socket: sockets.len(), addr: *target, last_seen: now, permanent: true });
+                    let s = UdpSocket::bind(local).await.map_err(|e| named(e, &local))?;
+                    peers.push(Peer {
+                        socket: sockets.len(),
+                        addr: *target,
+                        last_seen: now,
+                        permanent: true,
+                        trusted: true,
+                        bucket: Bucket::full(now, PEER_BURST),
+                    });
                     s
                 }
-                EndpointSpec::UdpIn(addr) => UdpSocket::bind(addr).await?,
+                EndpointSpec::UdpIn(addr) => UdpSocket::bind(addr).await.map_err(|e| named(e, addr))?,
             };
             sockets.push((socket, *spec));
         }
-        Ok(GcsLink { sockets, peers, peer_timeout: Duration::from_secs(10), send_errors: 0 })
+        Ok(GcsLink {
+            sockets,
+            peers,
+            strangers: Bucket::full(now, STRANGER_BURST),
+            peer_timeout: Duration::from_secs(10),
+            send_errors: 0,
+        })
     }
 
     /// The bound local addresses, with their specs.
@@ -134,23 +195,43 @@ impl GcsLink {
         std::future::poll_fn(|cx| self.poll_recv(cx, buf)).await
     }
 
-    /// Notes that `from` sent on socket `socket` at `now` (a new peer is added).
-    pub fn seen(&mut self, socket: usize, from: SocketAddr, now: Instant) {
+    /// The per-source rate limit: true if the datagram `from` sent on `socket` at `now` may be
+    /// looked at (a peer's own bucket; one bucket shared by everyone else).
+    pub fn allow(&mut self, socket: usize, from: SocketAddr, now: Instant) -> bool {
+        match self.peers.iter_mut().find(|p| p.socket == socket && p.addr == from) {
+            Some(p) => p.bucket.take(now, PEER_RATE, PEER_BURST),
+            None => self.strangers.take(now, STRANGER_RATE, STRANGER_BURST),
+        }
+    }
+
+    /// Notes that `from` sent a valid frame on socket `socket` at `now` (a new peer is added;
+    /// `trusted`: its signature verified, or signing is off). A full table makes room by dropping
+    /// the longest silent non-permanent peer, never a trusted one for an untrusted newcomer.
+    pub fn seen(&mut self, socket: usize, from: SocketAddr, now: Instant, trusted: bool) {
         if let Some(p) = self.peers.iter_mut().find(|p| p.socket == socket && p.addr == from) {
             p.last_seen = now;
+            p.trusted |= trusted;
             return;
         }
         if self.peers.len() >= MAX_PEERS {
-            if let Some(i) =
-                (0..self.peers.len()).filter(|&i| !self.peers[i].permanent).min_by_key(|&i| self.peers[i].last_seen)
+            let evictable = |p: &Peer| !p.permanent && (trusted || !p.trusted);
+            match (0..self.peers.len()).filter(|&i| evictable(&self.peers[i])).min_by_key(|&i| self.peers[i].last_seen)
             {
-                self.peers.swap_remove(i);
-            } else {
-                return;
+                Some(i) => {
+                    self.peers.swap_remove(i);
+                }
+                None => return,
             }
         }
         tracing::info!("ground station {from} joined ({})", self.sockets[socket].1);
-        self.peers.push(Peer { socket, addr: from, last_seen: now, permanent: false });
+        self.peers.push(Peer {
+            socket,
+            addr: from,
+            last_seen: now,
+            permanent: false,
+            trusted,
+            bucket: Bucket::full(now, PEER_BURST),
+        });
     }
 
     /// Drops peers silent for longer than the peer timeout.
@@ -210,7 +291,8 @@ mod tests {
         let (i, r) = link.recv(&mut buf).await;
         let (n, from) = r.expect("recv");
         assert_eq!((i, &buf[..n]), (1, &b"hello"[..]));
-        link.seen(i, from, t0);
+        assert!(link.allow(i, from, t0));
+        link.seen(i, from, t0, true);
         assert_eq!(link.peer_count(), 2);
         link.broadcast(b"telemetry").await;
         for s in [&target, &client] {
@@ -219,5 +301,32 @@ mod tests {
         }
         link.expire(t0 + Duration::from_secs(11));
         assert_eq!(link.peer_count(), 1, "the udpin client timed out, the udpout target stays");
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn untrusted_peers_never_evict_trusted_ones_and_strangers_share_one_bucket() {
+        let t0 = Instant::now();
+        let mut link =
+            GcsLink::bind(&[EndpointSpec::UdpIn("127.0.0.1:0".parse().expect("addr"))], t0).await.expect("bind");
+        let addr = |port: u16| SocketAddr::from(([127, 0, 0, 1], port));
+        link.seen(0, addr(1), t0, true);
+        for port in 2..200 {
+            link.seen(0, addr(port), t0 + Duration::from_millis(u64::from(port)), false);
+        }
+        assert_eq!(link.peer_count(), MAX_PEERS);
+        assert!(link.peers.iter().any(|p| p.addr == addr(1)), "the trusted peer stayed");
+        // strangers: one burst between them, then the rate
+        let passed = (0..1000u16).filter(|i| link.allow(0, addr(10_000 + i % 40), t0)).count();
+        assert_eq!(passed, STRANGER_BURST as usize);
+        // the trusted peer has its own bucket
+        assert!(link.allow(0, addr(1), t0));
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_bind_error_names_the_address() {
+        let taken = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+        let addr = taken.local_addr().expect("addr");
+        let e = GcsLink::bind(&[EndpointSpec::UdpIn(addr)], Instant::now()).await.expect_err("in use");
+        assert!(e.to_string().contains(&addr.to_string()), "{e}");
     }
 }

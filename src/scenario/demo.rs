@@ -104,7 +104,6 @@ pub async fn fly(
     let pacing = if realtime { Pacing::Realtime } else { Pacing::Lockstep };
     let config = HilConfig {
         frames: Some(frames),
-        surface_limits: limits,
         origin: GeoOrigin::default(),
         ..HilConfig::for_sim(daemon_addr, pacing, &sim)
     };

@@ -15,58 +15,18 @@
 //! controller's nominal model at the state the controller saw.
 
 use sim_bridge::airframe::Airframe;
-use sim_bridge::sim::{Command, Observation, Simulator};
+use sim_bridge::sim::{Command, Observation};
 use sim_bridge::wire::{
-    hil_state_quaternion, sim_time_usec, sim_truth, surfaces_from_actuator_controls, GeoOrigin, WireError,
+    hil_state_quaternion, sim_time_usec, sim_truth, surfaces_from_actuator_controls, GeoOrigin, SURFACE_SCALE_RAD,
 };
 
 use super::record;
 use super::trace::Trace;
-use crate::control::aircraft::{AircraftController, AircraftSettings, Measurement, Setpoint, TrimPoint};
-use crate::control::pid::{PidController, PidSettings};
-use crate::control::{wrap_pi, ConfigError};
-use crate::daemon::vehicle::{CoreConfig, Flier, VehicleCore};
-use sim_bridge::scenario::{PlantError, Scenario};
+use crate::control::aircraft::Measurement;
+use crate::control::wrap_pi;
+use sim_bridge::scenario::Scenario;
 
-/// Which controller flies.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Baseline {
-    /// The controller under test, as configured.
-    None,
-    /// The same, adaptation off (no network).
-    NoNn,
-    /// The same gains on the exact model (aero scale 1), no network.
-    ExactModel,
-    /// The PX4-style PID cascade.
-    Pid,
-}
-
-impl Baseline {
-    /// Every baseline, in report order.
-    pub const ALL: [Baseline; 3] = [Baseline::NoNn, Baseline::ExactModel, Baseline::Pid];
-
-    /// The name used in reports and on the command line.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Baseline::None => "none",
-            Baseline::NoNn => "no-nn",
-            Baseline::ExactModel => "exact-model",
-            Baseline::Pid => "pid",
-        }
-    }
-}
-
-/// Settings of a run.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RunOptions {
-    /// The CFBS settings (the scenario's plant overrides `aero_scale`).
-    pub settings: AircraftSettings,
-    /// The PID baseline's settings.
-    pub pid: PidSettings,
-    /// Which controller flies.
-    pub baseline: Baseline,
-}
+pub use crate::daemon::flight::{core_for, plant_for, setpoint_at, Baseline, RunError, RunOptions};
 
 /// Per-channel figures [α, β, μ].
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
@@ -111,20 +71,6 @@ pub struct RunResult {
     pub steps: u64,
 }
 
-/// Why a run could not start.
-#[derive(Debug, thiserror::Error)]
-pub enum RunError {
-    /// The plant (trim, simulator settings) could not be built.
-    #[error(transparent)]
-    Plant(#[from] PlantError),
-    /// The controller's answer did not decode (it is never non-finite; a bug if seen).
-    #[error("controller answer: {0}")]
-    Wire(WireError),
-    /// A controller setting was refused.
-    #[error("controller settings: {0}")]
-    Controller(#[from] ConfigError),
-}
-
 /// A simulator observation as the controller's measurement, directly (no wire encoding): for
 /// tuning tools that fly the plant without the vehicle core.
 pub fn measure(o: &Observation) -> Measurement {
@@ -139,50 +85,12 @@ pub fn measure(o: &Observation) -> Measurement {
     }
 }
 
-/// The simulator and trim for a scenario's plant and initial condition.
-pub fn plant_for(scenario: &Scenario, airframe: &Airframe) -> Result<(Simulator, TrimPoint), RunError> {
-    let (sim, cmd) = scenario.plant_sim(airframe)?;
-    Ok((sim, TrimPoint { surfaces: cmd.surfaces, throttle: cmd.throttle }))
-}
-
 /// True when the aircraft has left the envelope a run is scored in (or its state is not finite).
 pub fn out_of_envelope(o: &Observation) -> bool {
     let a = &o.air;
     let finite = [a.vt_mps, a.alpha_rad, a.beta_rad, a.phi_rad, a.theta_rad, a.alt_m].iter().all(|v| v.is_finite())
         && o.body.omega_b_radps.iter().all(|v| v.is_finite());
     !finite || record::outside_envelope(a.alpha_rad, a.beta_rad, a.vt_mps) || a.alt_m < 0.0
-}
-
-/// The controller `opts` selects for `scenario`, in a vehicle core ready for its first state.
-pub fn core_for(
-    scenario: &Scenario,
-    airframe: &Airframe,
-    opts: &RunOptions,
-    trim_point: TrimPoint,
-) -> Result<VehicleCore, RunError> {
-    let mut settings = opts.settings;
-    settings.aero_scale = scenario.plant.controller_aero_scale;
-    let flier = match opts.baseline {
-        Baseline::Pid => Flier::Pid(Box::new(PidController::new(opts.pid, trim_point)?)),
-        b => {
-            if b == Baseline::ExactModel {
-                settings.aero_scale = 1.0;
-            }
-            Flier::Cfbs(Box::new(AircraftController::new(settings, airframe, trim_point)?))
-        }
-    };
-    let config = CoreConfig { nominal_dt_s: scenario.plant.sample_time_s, ..CoreConfig::default() };
-    let mut core = VehicleCore::new(flier, trim_point, setpoint_at(scenario, 0), config);
-    if matches!(opts.baseline, Baseline::NoNn | Baseline::ExactModel) {
-        core.set_adaptation_frozen(true);
-    }
-    Ok(core)
-}
-
-/// The scenario's setpoint at sim time `time_usec`.
-pub fn setpoint_at(scenario: &Scenario, time_usec: u64) -> Setpoint {
-    let sp = scenario.setpoint_at(time_usec as f64 / 1e6);
-    Setpoint { alpha_rad: sp.alpha_rad, beta_rad: sp.beta_rad, mu_rad: sp.mu_rad, airspeed_mps: sp.airspeed_mps }
 }
 
 /// Flies `scenario` on `airframe` with the controller `opts` selects.
@@ -219,10 +127,18 @@ pub fn run(scenario: &Scenario, airframe: &Airframe, opts: &RunOptions) -> Resul
         }
         core.set_setpoint(setpoint_at(scenario, t_usec));
         let state = hil_state_quaternion(&seen, t_usec, &origin);
+        // Time only moves forward here: every state is answered.
         let (answer, _) = core.on_state(&state, true);
         trace.rows.push(record::row(&truth, &core));
-        let (surfaces, throttle) = surfaces_from_actuator_controls(&answer, limits).map_err(RunError::Wire)?;
-        seen = sim.step(&Command { throttle, surfaces });
+        let command = match answer {
+            Some(a) => {
+                let (surfaces, throttle) =
+                    surfaces_from_actuator_controls(&a, SURFACE_SCALE_RAD).map_err(RunError::Wire)?;
+                Command { throttle, surfaces }
+            }
+            None => sim.command(),
+        };
+        seen = sim.step(&command);
         flown += 1;
     }
     let mut metrics = metrics(&trace);

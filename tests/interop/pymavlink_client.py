@@ -225,8 +225,13 @@ def check_two_clients(port):
 
 def check_signing(port, key_hex):
     key = bytes.fromhex(key_hex)
-    unsigned, _ = connect(port)
-    # Unsigned: reads refused (no allow-unsigned-reads), writes refused, commands refused.
+    # Unsigned, with signing on: never admitted as a peer (no telemetry), writes refused.
+    unsigned = mavutil.mavlink_connection(
+        "udpout:127.0.0.1:%d" % port, dialect="cfbs", source_system=255, source_component=191
+    )
+    unsigned.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    if unsigned.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0) is not None:
+        fail("an unsigned client was admitted as a peer while signing is on")
     unsigned.mav.param_set_send(1, 1, b"CFBS_K1_B", 13.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
     p = unsigned.recv_match(type="PARAM_VALUE", blocking=True, timeout=3.0)
     if p is not None and p.param_value == 13.0:
@@ -236,6 +241,8 @@ def check_signing(port, key_hex):
         fail("a signed client could not write CFBS_K1_B")
     if signed.mav.signing.goodsig_count == 0:
         fail("no good signatures seen from the daemon")
+    if unsigned.recv_match(type="HEARTBEAT", blocking=True, timeout=1.5) is not None:
+        fail("an unsigned client receives telemetry while signing is on")
     print("signed write accepted; unsigned refused; daemon frames signed (%d good)" % signed.mav.signing.goodsig_count)
     print("OK")
 

@@ -51,7 +51,7 @@ use crate::wire::dialect::{
 };
 use crate::wire::{
     decode_datagram, encode, hil_sensor, hil_state_quaternion, sim_time_usec, sim_truth,
-    surfaces_from_actuator_controls, CodecStats, GeoOrigin, MAX_FRAME_LEN,
+    surfaces_from_actuator_controls, CodecStats, GeoOrigin, MAX_FRAME_LEN, SURFACE_SCALE_RAD,
 };
 use lateness::Lateness;
 use ticker::Ticker;
@@ -81,8 +81,10 @@ pub struct HilConfig {
     pub command_timeout: Duration,
     /// Geodetic position of the NED origin.
     pub origin: GeoOrigin,
-    /// Surface limits [aileron, elevator, rudder], rad, that the controls are normalised by.
-    pub surface_limits: [f64; 3],
+    /// Full scale [aileron, elevator, rudder], rad, of the controls (±1): the wire's
+    /// [`SURFACE_SCALE_RAD`] unless a controller on the other end uses another. Deflections
+    /// beyond the actuators' limits are clamped by the simulator, not by this scale.
+    pub surface_scale: [f64; 3],
     /// MAVLink system id of the simulator.
     pub system_id: u8,
     /// MAVLink component id of the simulator.
@@ -96,7 +98,7 @@ pub const DEFAULT_COMPONENT_ID: u8 = 25;
 
 impl HilConfig {
     /// Defaults: until shutdown, resend after 100 ms, trim after 500 ms without commands, PX4's
-    /// default home, ±25° surfaces, system 1 / component 25.
+    /// default home, the wire's surface scale (±1 = ±30°), system 1 / component 25.
     pub fn new(target: SocketAddr, pacing: Pacing) -> Self {
         HilConfig {
             target,
@@ -105,21 +107,21 @@ impl HilConfig {
             resend_after: Duration::from_millis(100),
             command_timeout: Duration::from_millis(500),
             origin: GeoOrigin::default(),
-            surface_limits: [25f64.to_radians(); 3],
+            surface_scale: SURFACE_SCALE_RAD,
             system_id: DEFAULT_SYSTEM_ID,
             component_id: DEFAULT_COMPONENT_ID,
         }
     }
 
-    /// [`HilConfig::new`] with the surface limits of `sim`'s actuators.
-    pub fn for_sim(target: SocketAddr, pacing: Pacing, sim: &Simulator) -> Self {
-        let l = sim.config().actuators.limit_rad;
-        HilConfig { surface_limits: [l[0], l[1], l[2]], ..Self::new(target, pacing) }
+    /// [`HilConfig::new`] for `sim` (the wire's surface scale does not depend on its actuators:
+    /// their limits clamp the decoded deflections inside the simulator).
+    pub fn for_sim(target: SocketAddr, pacing: Pacing, _sim: &Simulator) -> Self {
+        Self::new(target, pacing)
     }
 
     fn validate(&self) -> Result<(), HilError> {
-        if let Some((i, v)) = self.surface_limits.iter().enumerate().find(|(_, v)| !(v.is_finite() && **v > 0.0)) {
-            return Err(HilError::Config(format!("surface limit {i} is {v} rad; it must be finite and positive")));
+        if let Some((i, v)) = self.surface_scale.iter().enumerate().find(|(_, v)| !(v.is_finite() && **v > 0.0)) {
+            return Err(HilError::Config(format!("surface scale {i} is {v} rad; it must be finite and positive")));
         }
         if self.pacing == Pacing::Lockstep && self.resend_after.is_zero() {
             return Err(HilError::Config("resend_after must be positive".into()));
@@ -386,7 +388,7 @@ impl Endpoint<'_> {
     /// Decodes `self.rx[..n]`: lockstep (`awaited` = the frame's time) keeps the first valid
     /// answer for that frame, real time (`None`) the last valid command.
     fn on_datagram(&mut self, n: usize, awaited: Option<u64>) -> Received {
-        let limits = self.config.surface_limits;
+        let limits = self.config.surface_scale;
         let mut out = Received::default();
         let (mut commands, mut stale, mut refused) = (0u64, 0u64, 0u64);
         let mut take = |m: &HIL_ACTUATOR_CONTROLS_DATA| {

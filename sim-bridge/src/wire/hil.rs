@@ -314,6 +314,13 @@ impl VehicleState {
     }
 }
 
+/// The link's surface normalisation: HIL_ACTUATOR_CONTROLS `controls[0..3]` are the aileron,
+/// elevator and rudder deflections divided by this full scale (±1 = ±30°, π/6 rad, on every
+/// surface). It is a property of the wire, agreed by both ends and independent of either side's
+/// limits: the controller clamps to its own `SURF_LIM_*` before encoding, the simulator clamps
+/// the decoded deflection to its actuators' limits. 30° is the largest `SURF_LIM_*` allowed.
+pub const SURFACE_SCALE_RAD: [f64; 3] = [std::f64::consts::FRAC_PI_6; 3];
+
 fn check_limits(limits: &[f64; 3]) -> Result<(), WireError> {
     match limits.iter().position(|l| !(l.is_finite() && *l > 0.0)) {
         Some(index) => Err(WireError::BadLimit { index, value: limits[index] }),
