@@ -61,14 +61,38 @@ pub struct DemoResult {
     pub sim: HilStats,
 }
 
-/// Records a trace row per step and stops the flight when the aircraft leaves the envelope.
-struct Recorder<'a> {
-    trace: Trace,
-    diverged: bool,
+/// Records a trace row per step (from the simulator's truth message beside each state) and
+/// notifies `stop` when the aircraft leaves the envelope: the observer of a demo flight, public
+/// so tests can fly the daemon through their own links.
+#[derive(Debug)]
+pub struct TraceRecorder<'a> {
+    /// The rows so far.
+    pub trace: Trace,
+    /// The aircraft left the envelope (recording stopped there).
+    pub diverged: bool,
     stop: &'a Notify,
 }
 
-impl StepObserver for Recorder<'_> {
+impl<'a> TraceRecorder<'a> {
+    /// An empty recorder for `scenario` (room for all its frames), notifying `stop` on departure.
+    pub fn new(scenario: &Scenario, surface_limit: [f64; 3], stop: &'a Notify) -> Self {
+        let frames = (scenario.duration_s / scenario.plant.sample_time_s).round() as usize;
+        TraceRecorder {
+            trace: Trace { name: scenario.name.clone(), surface_limit, rows: Vec::with_capacity(frames) },
+            diverged: false,
+            stop,
+        }
+    }
+
+    /// The figures of the recorded flight (`diverged` set).
+    pub fn metrics(&self) -> Metrics {
+        let mut m = runner::metrics(&self.trace);
+        m.diverged = self.diverged;
+        m
+    }
+}
+
+impl StepObserver for TraceRecorder<'_> {
     fn on_step(&mut self, truth: Option<&CFBS_SIM_TRUTH_DATA>, core: &VehicleCore) {
         let Some(truth) = truth else { return };
         if self.diverged {
@@ -110,11 +134,7 @@ pub async fn fly(
     let link_config = LinkConfig { program: Some(scenario.clone()), ..LinkConfig::default() };
     let stop_sim = Notify::new();
     let stop_daemon = Notify::new();
-    let mut recorder = Recorder {
-        trace: Trace { name: scenario.name.clone(), surface_limit: limits, rows: Vec::with_capacity(frames as usize) },
-        diverged: false,
-        stop: &stop_sim,
-    };
+    let mut recorder = TraceRecorder::new(scenario, limits, &stop_sim);
     let trim = Command { throttle: trim_point.throttle, surfaces: trim_point.surfaces };
     let started = Instant::now();
     let sim_side = async {
@@ -130,10 +150,8 @@ pub async fn fly(
     let wall_s = started.elapsed().as_secs_f64();
     let sim_stats = sim_stats?;
     let link_stats = link_stats?;
-    let mut metrics = runner::metrics(&recorder.trace);
-    metrics.diverged = recorder.diverged;
     Ok(DemoResult {
-        metrics,
+        metrics: recorder.metrics(),
         frames: sim_stats.frames,
         trace: recorder.trace,
         wall_s,
