@@ -160,6 +160,7 @@ pub struct Gcs {
     outbox: Vec<Outgoing>,
     stats: GcsStats,
     link_alive: bool,
+    persister: Option<params::persist::Persister>,
 }
 
 fn param_id(name: &str) -> CharArray16 {
@@ -181,7 +182,13 @@ impl Gcs {
     /// A service started at `now`.
     pub fn new(config: GcsConfig, now: Instant) -> Self {
         let streams = STREAMS.map(|(id, interval)| Stream { id, interval: Some(interval), next: now });
+        let persister = config.params_file.clone().and_then(|p| {
+            params::persist::Persister::start(p.clone())
+                .map_err(|e| tracing::error!("{}: no parameter writer thread, writes not saved: {e}", p.display()))
+                .ok()
+        });
         Gcs {
+            persister,
             config,
             streams,
             boot: now,
@@ -235,8 +242,14 @@ impl Gcs {
         now.duration_since(self.boot).as_millis() as u32
     }
 
-    /// Queues the telemetry due at `now`.
+    /// Queues the telemetry due at `now` (and a STATUSTEXT for each parameter save that failed).
     pub fn due(&mut self, now: Instant, core: &VehicleCore) {
+        let failed: Vec<String> =
+            self.persister.iter().flat_map(|w| w.outcomes()).filter_map(Result::err).map(|e| e.to_string()).collect();
+        for e in failed {
+            tracing::warn!("parameter applied but not saved: {e}");
+            self.statustext(MavSeverity::MAV_SEVERITY_ERROR, &format!("param not saved: {e}"));
+        }
         for i in 0..self.streams.len() {
             let s = self.streams[i];
             let Some(interval) = s.interval else { continue };
@@ -542,7 +555,12 @@ impl Gcs {
             self.refuse_param(m, core, &format!("{name} needs a restart: set it in the file"));
             return;
         }
-        if let Err(e) = def.set(&mut s, value).and_then(|()| params::check_consistent(&s)) {
+        // Checked against the nominal airframe the controller already holds (no re-parse).
+        let consistent = |s: &crate::control::aircraft::AircraftSettings| match core.flier() {
+            Flier::Cfbs(c) => params::check_consistent_with(s, c.nominal()),
+            Flier::Pid(_) => Ok(()),
+        };
+        if let Err(e) = def.set(&mut s, value).and_then(|()| consistent(&s)) {
             self.refuse_param(m, core, &e);
             return;
         }
@@ -551,11 +569,9 @@ impl Gcs {
             return;
         }
         self.stats.param_writes += 1;
-        if let Some(path) = &self.config.params_file {
-            if let Err(e) = params::persist::persist(path, &[(def.name, value)]) {
-                tracing::warn!("{name} applied but not saved: {e}");
-                self.statustext(MavSeverity::MAV_SEVERITY_ERROR, &format!("{name} not saved: {e}"));
-            }
+        // Saved on the writer thread (coalesced); failures come back through `due`.
+        if let Some(w) = &self.persister {
+            w.save(def.name, value);
         }
         let v = self.param_value(index, &settings_of(core));
         self.outbox.push(Outgoing::Msg(v));

@@ -532,11 +532,16 @@ pub fn parse_onto(text: &str, origin: &str, base: &AircraftSettings) -> Result<A
 
 /// Settings the controller would refuse as a whole (each value in range, together not).
 pub fn check_consistent(s: &AircraftSettings) -> Result<(), String> {
+    check_consistent_with(s, &sim_bridge::airframe::Airframe::f16())
+}
+
+/// [`check_consistent`] against a nominal airframe already in memory (the running controller's:
+/// no F-16 data is parsed again).
+pub fn check_consistent_with(s: &AircraftSettings, airframe: &sim_bridge::airframe::Airframe) -> Result<(), String> {
     if s.airspeed_min >= s.airspeed_max {
         return Err(format!("ENV_VEL_MIN ({}) must be below ENV_VEL_MAX ({})", s.airspeed_min, s.airspeed_max));
     }
-    let airframe = sim_bridge::airframe::Airframe::f16();
-    crate::control::aircraft::AircraftController::new(*s, &airframe, Default::default())
+    crate::control::aircraft::AircraftController::new(*s, airframe, Default::default())
         .map(|_| ())
         .map_err(|e| e.to_string())
 }

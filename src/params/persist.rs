@@ -15,13 +15,20 @@
 //! The write is atomic: a temporary file in the same folder is written and fsynced, renamed
 //! over the target (a symlinked target is resolved, so the link stays) and the folder is
 //! fsynced. Calls within one process are serialised; concurrent writers in other processes
-//! are not coordinated (the last rename wins).
+//! are not coordinated (the last rename wins). A read-only target (no write permission bit,
+//! e.g. mode 444) is refused, not replaced. [`remove_stale_temps`] deletes the temporary
+//! files a killed process left behind.
+//!
+//! The daemon saves through a [`Persister`]: a writer thread that takes values from a channel
+//! and coalesces everything queued while it was writing (the last value of a name wins) into
+//! one [`persist`] call, so a parameter write costs the vehicle loop one channel send.
 
 use std::fs::{self, OpenOptions};
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
+use std::sync::{mpsc, Mutex};
+use std::thread::JoinHandle;
 
 use super::{find, format_real, parse_onto, suggestion, ParamDef, ParamError};
 use crate::control::aircraft::AircraftSettings;
@@ -74,6 +81,10 @@ pub fn persist(path: &Path, updates: &[(&str, f64)]) -> Result<(), ParamError> {
         return Ok(());
     }
     let permissions = if created { None } else { fs::metadata(&target).ok().map(|m| m.permissions()) };
+    if permissions.as_ref().is_some_and(fs::Permissions::readonly) {
+        let source = io::Error::new(io::ErrorKind::PermissionDenied, "the file is read-only: not overwritten");
+        return Err(ParamError::Write { path: shown, source });
+    }
     write_atomic(&target, new.as_bytes(), permissions).map_err(|source| ParamError::Write { path: shown, source })
 }
 
@@ -194,6 +205,110 @@ fn write_atomic(target: &Path, bytes: &[u8], permissions: Option<fs::Permissions
     result
 }
 
+/// Removes the temporary files (`.<name>.<pid>.<n>.tmp` beside `path`) that a process killed
+/// while saving left behind: those of processes that are no longer running (on Linux; elsewhere
+/// those of every other process). Returns the files removed.
+pub fn remove_stale_temps(path: &Path) -> io::Result<Vec<PathBuf>> {
+    let target = resolve(path)?;
+    let dir = match target.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let Some(name) = target.file_name().map(|n| n.to_string_lossy().into_owned()) else { return Ok(Vec::new()) };
+    let prefix = format!(".{name}.");
+    let me = std::process::id();
+    let mut removed = Vec::new();
+    for entry in fs::read_dir(&dir)? {
+        let entry = entry?;
+        let file = entry.file_name().to_string_lossy().into_owned();
+        let Some(rest) = file.strip_prefix(&prefix).and_then(|r| r.strip_suffix(".tmp")) else { continue };
+        let Some((pid, n)) = rest.split_once('.') else { continue };
+        let (Ok(pid), true) = (pid.parse::<u32>(), n.bytes().all(|b| b.is_ascii_digit())) else { continue };
+        if pid == me || process_alive(pid) {
+            continue;
+        }
+        fs::remove_file(entry.path())?;
+        removed.push(entry.path());
+    }
+    Ok(removed)
+}
+
+fn process_alive(pid: u32) -> bool {
+    cfg!(target_os = "linux") && Path::new(&format!("/proc/{pid}")).exists()
+}
+
+/// Saves parameter values on a writer thread (see the module docs). Dropping it writes what is
+/// still queued and joins the thread.
+#[derive(Debug)]
+pub struct Persister {
+    tx: Option<mpsc::Sender<(&'static str, f64)>>,
+    outcomes: mpsc::Receiver<Result<usize, ParamError>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Persister {
+    /// Starts the writer for the parameter file `path`, after removing stale temporary files
+    /// (a failure to list them is only logged).
+    pub fn start(path: PathBuf) -> io::Result<Self> {
+        match remove_stale_temps(&path) {
+            Ok(removed) => {
+                for f in removed {
+                    tracing::warn!("removed {}, left behind by a killed process", f.display());
+                }
+            }
+            Err(e) => tracing::warn!("{}: cannot look for stale temporary files: {e}", path.display()),
+        }
+        let (tx, rx) = mpsc::channel::<(&'static str, f64)>();
+        let (done_tx, outcomes) = mpsc::channel();
+        let thread = std::thread::Builder::new().name("cfbs-params-writer".into()).spawn(move || {
+            while let Ok(first) = rx.recv() {
+                // Everything queued meanwhile goes into the same write; persist keeps the last
+                // value of a name.
+                let mut batch = vec![first];
+                batch.extend(rx.try_iter());
+                let outcome = persist(&path, &batch).map(|()| batch.len());
+                if done_tx.send(outcome).is_err() {
+                    break;
+                }
+            }
+        })?;
+        Ok(Persister { tx: Some(tx), outcomes, thread: Some(thread) })
+    }
+
+    /// Queues `name = value` (a table name) for saving; never blocks.
+    pub fn save(&self, name: &'static str, value: f64) {
+        if let Some(tx) = &self.tx {
+            // The thread only ends when the sender is dropped: a send cannot fail before.
+            let _ = tx.send((name, value));
+        }
+    }
+
+    /// The outcomes of the writes finished since the last call: the number of values written,
+    /// or why a write failed.
+    pub fn outcomes(&self) -> impl Iterator<Item = Result<usize, ParamError>> + '_ {
+        self.outcomes.try_iter()
+    }
+
+    /// Writes what is queued, waits for the thread, and returns the outcomes not yet taken.
+    pub fn finish(&mut self) -> Vec<Result<usize, ParamError>> {
+        drop(self.tx.take());
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        self.outcomes.try_iter().collect()
+    }
+}
+
+impl Drop for Persister {
+    fn drop(&mut self) {
+        for outcome in self.finish() {
+            if let Err(e) = outcome {
+                tracing::warn!("{e}");
+            }
+        }
+    }
+}
+
 #[cfg(unix)]
 fn sync_dir(dir: &Path) -> io::Result<()> {
     fs::File::open(dir)?.sync_all()
@@ -236,6 +351,49 @@ mod tests {
     fn appends_after_a_last_line_without_newline() {
         let out = edit("CFBS_K1_A = 1.0", "t", &[(def("CFBS_K1_B"), 2.0)]).unwrap();
         assert!(out.starts_with("CFBS_K1_A = 1.0\nCFBS_K1_B        = 2.0 "), "{out}");
+    }
+
+    #[test]
+    fn stale_temps_of_dead_processes_go_and_a_read_only_file_is_not_replaced() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("p.toml");
+        fs::write(&file, "CFBS_K1_A = 10.0\n").unwrap();
+        // pid 0 is never a user process; our own pid is ours
+        let dead = dir.path().join(".p.toml.4000000000.3.tmp");
+        let dead2 = dir.path().join(".p.toml.0.0.tmp");
+        let ours = dir.path().join(format!(".p.toml.{}.0.tmp", std::process::id()));
+        let other = dir.path().join(".q.toml.0.0.tmp");
+        for f in [&dead, &dead2, &ours, &other] {
+            fs::write(f, "x").unwrap();
+        }
+        let mut removed = remove_stale_temps(&file).unwrap();
+        removed.sort();
+        assert_eq!(removed, [dead2, dead]);
+        assert!(ours.exists() && other.exists());
+
+        fs::set_permissions(&file, fs::Permissions::from_mode(0o444)).unwrap();
+        let e = persist(&file, &[("CFBS_K1_A", 12.0)]).unwrap_err();
+        assert!(e.to_string().contains("read-only") && e.to_string().contains("p.toml"), "{e}");
+        assert_eq!(fs::read_to_string(&file).unwrap(), "CFBS_K1_A = 10.0\n");
+    }
+
+    #[test]
+    fn the_writer_thread_coalesces_and_the_last_value_wins() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("p.toml");
+        fs::write(&file, "CFBS_K1_A = 10.0\n").unwrap();
+        let mut w = Persister::start(file.clone()).unwrap();
+        for i in 0..50 {
+            w.save("CFBS_K1_A", 1.0 + f64::from(i));
+        }
+        w.save("CFBS_K1_B", 7.0);
+        let outcomes = w.finish();
+        let written: usize = outcomes.iter().map(|o| *o.as_ref().unwrap()).sum();
+        assert_eq!(written, 51, "every value went into some write");
+        assert!(outcomes.len() < 51, "writes were coalesced: {} writes", outcomes.len());
+        let text = fs::read_to_string(&file).unwrap();
+        assert!(text.starts_with("CFBS_K1_A = 50.0\n") && text.contains("CFBS_K1_B"), "{text}");
     }
 
     #[test]
