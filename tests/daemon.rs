@@ -192,7 +192,7 @@ async fn a_simulator_killed_and_restarted_mid_flight_is_survived() {
 }
 
 #[test]
-fn cfbs_run_answers_states_and_exits_cleanly_on_sigterm_with_its_tlog() {
+fn cfbs_run_answers_states_flushes_its_tlog_on_sighup_and_exits_cleanly_on_sigterm() {
     let dir = tempfile::tempdir().expect("tempdir");
     let tlog = dir.path().join("run.tlog");
     let mut child = Command::new(env!("CARGO_BIN_EXE_cfbs"))
@@ -215,6 +215,14 @@ fn cfbs_run_answers_states_and_exits_cleanly_on_sigterm_with_its_tlog() {
         hil::run(&sock, &mut sim, trim, &config, std::future::pending(), &mut |_, _| {}).await.expect("flight")
     });
     assert_eq!(stats.frames, 200);
+    // SIGHUP: logged, the tlog flushed to disk, still flying.
+    let status = Command::new("kill").args(["-HUP", &child.id().to_string()]).status().expect("kill -HUP");
+    assert!(status.success());
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(child.try_wait().expect("try_wait").is_none(), "SIGHUP must not stop the daemon");
+    let [states, answers] =
+        mavlogdump_counts(&tlog, &["HIL_STATE_QUATERNION", "HIL_ACTUATOR_CONTROLS"]).try_into().expect("two counts");
+    assert_eq!((states, answers), (200, 200), "the tlog is on disk after SIGHUP");
     let status = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().expect("kill");
     assert!(status.success());
     let exit = child.wait().expect("wait");
@@ -224,4 +232,22 @@ fn cfbs_run_answers_states_and_exits_cleanly_on_sigterm_with_its_tlog() {
     let [states, answers] =
         mavlogdump_counts(&tlog, &["HIL_STATE_QUATERNION", "HIL_ACTUATOR_CONTROLS"]).try_into().expect("two counts");
     assert_eq!((states, answers), (200, 200));
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn tighter_surface_limits_fly_the_same_over_udp_as_in_process() {
+    // The wire's full scale is fixed (±30°): a 10° SURF_LIM clamps the command to 10° and the
+    // simulator applies 10°, not its own 25° limit.
+    let scenario = paper();
+    let airframe = Airframe::f16();
+    let mut opts = defaults();
+    for a in ["SURF_LIM_AIL=10", "SURF_LIM_ELE=10", "SURF_LIM_RUD=10"] {
+        cfbs::params::assign(&mut opts.settings, a).expect("valid");
+    }
+    let in_process = runner::run(&scenario, &airframe, &opts).expect("in-process run");
+    let udp = demo::fly(&scenario, &airframe, &opts, false, None, &mut |_, _| {}).await.expect("udp flight");
+    assert!(!udp.metrics.diverged && !in_process.metrics.diverged, "{:?}", udp.metrics);
+    assert_same(&udp.metrics, &in_process.metrics);
+    let applied = udp.trace.rows.iter().map(|r| r.surfaces[1].abs()).fold(0.0, f64::max);
+    assert!(applied <= 10f64.to_radians() + 1e-6, "elevator applied {}°", applied.to_degrees());
 }
