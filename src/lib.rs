@@ -8,8 +8,10 @@
 //! - [`params`]: the one parameter table (name, default, range, unit, doc) and its TOML files.
 //! - [`scenario`]: scenario programs, the deterministic in-process runner, metrics, reports,
 //!   and `cfbs demo` (the daemon flying sim-bridge over loopback UDP).
-//! - [`daemon`]: the vehicle loop's pure core and its UDP link (tokio).
-//! - [`link`]: the daemon's link layer: telemetry logs.
+//! - [`daemon`]: the vehicle loop's pure core with the link guard, what it flies (controller
+//!   choice, trim, setpoint program), the ground-station protocol, and the `Daemon` loop (tokio).
+//! - [`link`]: the daemon's link layer: ground-station endpoints and peers, signing, telemetry
+//!   logs.
 //! - [`cli`]: the command line (the binary is a thin wrapper).
 //!
 //! The simulated aircraft, its nominal model and the wire live in [`sim_bridge`].
