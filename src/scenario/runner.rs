@@ -5,7 +5,7 @@
 //! over UDP:
 //! 1. the truth now and the delayed observation the simulator returned last become
 //!    CFBS_SIM_TRUTH and HIL_STATE_QUATERNION (stamped t_k);
-//! 2. the daemon's [`VehicleCore`] answers the state with the scenario's setpoint at t_k
+//! 2. the daemon's [`VehicleCore`](crate::daemon::vehicle::VehicleCore) answers the state with the scenario's setpoint at t_k
 //!    (dt from the time stamps) — HIL_ACTUATOR_CONTROLS;
 //! 3. a trace row is recorded from the truth and the core ([`record::row`]);
 //! 4. the answer, decoded as the simulator decodes it, flies the next frame.
@@ -95,7 +95,7 @@ pub fn out_of_envelope(o: &Observation) -> bool {
 
 /// Flies `scenario` on `airframe` with the controller `opts` selects.
 ///
-/// The controller sits in the daemon's [`VehicleCore`] and sees exactly what it would see over
+/// The controller sits in the daemon's [`VehicleCore`](crate::daemon::vehicle::VehicleCore) and sees exactly what it would see over
 /// UDP: each frame's state goes through HIL_STATE_QUATERNION's integer units, its answer through
 /// HIL_ACTUATOR_CONTROLS' normalised floats, and the truth through CFBS_SIM_TRUTH — only the
 /// sockets are missing. A lockstep flight of the daemon therefore gives the same figures.
