@@ -27,6 +27,13 @@ fn paper() -> Scenario {
     Scenario::load(&root().join("params/scenarios/paper.toml")).expect("paper scenario")
 }
 
+/// The paper's plant and a core with the defaults ready to fly it.
+fn paper_core() -> (sim_bridge::sim::Simulator, VehicleCore) {
+    let (scenario, airframe) = (paper(), Airframe::f16());
+    let (sim, trim_point) = runner::plant_for(&scenario, &airframe).expect("plant");
+    (sim, runner::core_for(&scenario, &airframe, &defaults(), trim_point).expect("core"))
+}
+
 fn defaults() -> RunOptions {
     RunOptions { settings: Default::default(), pid: Default::default(), baseline: Baseline::None }
 }
@@ -139,10 +146,8 @@ async fn serve(socket: &UdpSocket, core: &mut VehicleCore, stop: &Notify) -> cfb
 
 #[tokio::test(flavor = "current_thread")]
 async fn a_simulator_killed_and_restarted_mid_flight_is_survived() {
-    let scenario = paper();
-    let airframe = Airframe::f16();
-    let (_, trim_point) = runner::plant_for(&scenario, &airframe).expect("plant");
-    let mut core = runner::core_for(&scenario, &airframe, &defaults(), trim_point).expect("core");
+    let (scenario, airframe) = (paper(), Airframe::f16());
+    let (_, mut core) = paper_core();
     let socket = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
     let addr = socket.local_addr().expect("addr");
     let stop = Notify::new();
@@ -250,4 +255,43 @@ async fn tighter_surface_limits_fly_the_same_over_udp_as_in_process() {
     assert_same(&udp.metrics, &in_process.metrics);
     let applied = udp.trace.rows.iter().map(|r| r.surfaces[1].abs()).fold(0.0, f64::max);
     assert!(applied <= 10f64.to_radians() + 1e-6, "elevator applied {}°", applied.to_degrees());
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn a_pinned_vehicle_peer_is_the_only_sender_answered() {
+    use sim_bridge::wire::dialect::{MavHeader, MavMessage};
+    use sim_bridge::wire::{encode, hil_state_quaternion, GeoOrigin, MAX_FRAME_LEN};
+    let (sim, mut core) = paper_core();
+    let daemon = UdpSocket::bind("127.0.0.1:0").await.expect("daemon");
+    let to = daemon.local_addr().expect("addr");
+    let (stranger, pinned) =
+        (UdpSocket::bind("127.0.0.1:0").await.expect("a"), UdpSocket::bind("127.0.0.1:0").await.expect("b"));
+    let config = LinkConfig { peer: Some(pinned.local_addr().expect("addr")), ..LinkConfig::default() };
+    let stop = Notify::new();
+    let mut observer = NoObserver;
+    let o = sim.observe();
+    let state = |k: u64| {
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let msg = MavMessage::HIL_STATE_QUATERNION(hil_state_quaternion(&o, 5_000 * k, &GeoOrigin::default()));
+        let n = encode(&MavHeader { system_id: 1, component_id: 25, sequence: k as u8 }, &msg, &mut buf);
+        buf[..n].to_vec()
+    };
+    let driver = async {
+        let mut buf = [0u8; 512];
+        // the stranger speaks first and long: never answered, never locked to
+        for k in 1..=5 {
+            stranger.send_to(&state(k), to).await.expect("send");
+        }
+        let answer = tokio::time::timeout(Duration::from_millis(300), stranger.recv(&mut buf)).await;
+        assert!(answer.is_err(), "the stranger was answered");
+        pinned.send_to(&state(6), to).await.expect("send");
+        let n =
+            tokio::time::timeout(Duration::from_secs(2), pinned.recv(&mut buf)).await.expect("answer").expect("recv");
+        assert!(n > 0);
+        stop.notify_one();
+    };
+    let (stats, ()) =
+        tokio::join!(run_vehicle_link(&daemon, &mut core, &config, None, &mut observer, stop.notified()), driver);
+    let stats = stats.expect("link");
+    assert_eq!((stats.core.foreign, stats.answers), (5, 1), "{stats:?}");
 }
