@@ -10,10 +10,12 @@
 //!   and `cfbs demo` (the daemon flying sim-bridge over loopback UDP).
 //! - [`campaign`]: many scenario runs (grids and Monte Carlo draws over the plant) on all
 //!   cores, sharded for clusters, merged, summarised per controller.
-//! - [`daemon`]: the vehicle loop's pure core and its UDP link (tokio); `daemon::gcs`, one pure
-//!   handler per ground-station microservice (parameters, commands, telemetry, mission, MAVLink
-//!   FTP, component metadata).
-//! - [`link`]: the daemon's link layer: telemetry logs.
+//! - [`daemon`]: the vehicle loop's pure core with the link guard, what it flies (controller
+//!   choice, trim, setpoint program), the ground-station protocol (`daemon::gcs`, one pure
+//!   handler per microservice: parameters, commands, telemetry, mission, MAVLink FTP, component
+//!   metadata), and the `Daemon` loop (tokio).
+//! - [`link`]: the daemon's link layer: ground-station endpoints and peers, signing, telemetry
+//!   logs.
 //! - [`cli`]: the command line (the binary is a thin wrapper).
 //!
 //! The simulated aircraft, its nominal model and the wire live in [`sim_bridge`].

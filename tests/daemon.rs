@@ -27,6 +27,13 @@ fn paper() -> Scenario {
     Scenario::load(&root().join("params/scenarios/paper.toml")).expect("paper scenario")
 }
 
+/// The paper's plant and a core with the defaults ready to fly it.
+fn paper_core() -> (sim_bridge::sim::Simulator, VehicleCore) {
+    let (scenario, airframe) = (paper(), Airframe::f16());
+    let (sim, trim_point) = runner::plant_for(&scenario, &airframe).expect("plant");
+    (sim, runner::core_for(&scenario, &airframe, &defaults(), trim_point).expect("core"))
+}
+
 fn defaults() -> RunOptions {
     RunOptions { settings: Default::default(), pid: Default::default(), baseline: Baseline::None }
 }
@@ -139,10 +146,8 @@ async fn serve(socket: &UdpSocket, core: &mut VehicleCore, stop: &Notify) -> cfb
 
 #[tokio::test(flavor = "current_thread")]
 async fn a_simulator_killed_and_restarted_mid_flight_is_survived() {
-    let scenario = paper();
-    let airframe = Airframe::f16();
-    let (_, trim_point) = runner::plant_for(&scenario, &airframe).expect("plant");
-    let mut core = runner::core_for(&scenario, &airframe, &defaults(), trim_point).expect("core");
+    let (scenario, airframe) = (paper(), Airframe::f16());
+    let (_, mut core) = paper_core();
     let socket = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
     let addr = socket.local_addr().expect("addr");
     let stop = Notify::new();
@@ -171,8 +176,14 @@ async fn a_simulator_killed_and_restarted_mid_flight_is_survived() {
     };
     let (flights, stats) = tokio::join!(sims, serve(&socket, &mut core, &stop));
     assert_eq!((flights[0].0.frames, flights[1].0.frames, flights[2].0.frames), (300, 300, 800));
-    assert_eq!(stats.link_losses, 1, "{stats:?}");
-    assert_eq!(stats.core.time_resets, 1, "{stats:?}");
+    // Flight 1 comes after a link loss (300 ms), from an older time: taken, a reset. Flight 2
+    // comes from a new port only 20 ms after flight 1 died: the link is locked to flight 1's
+    // port, so flight 2's first states are ignored (foreign) until the link times out; then it
+    // takes over — again from an older time, a reset.
+    assert_eq!(stats.core.link_losses, 2, "{stats:?}");
+    assert_eq!(stats.core.time_resets, 2, "{stats:?}");
+    assert!(stats.core.foreign >= 1, "{stats:?}");
+    assert_eq!(stats.core.stale, 0, "{stats:?}");
     // Each kill may land with one more state in flight.
     assert!((1400..=1402).contains(&stats.answers), "{stats:?}");
     assert_eq!(stats.core.bad_states, 0, "{stats:?}");
@@ -186,7 +197,7 @@ async fn a_simulator_killed_and_restarted_mid_flight_is_survived() {
 }
 
 #[test]
-fn cfbs_run_answers_states_and_exits_cleanly_on_sigterm_with_its_tlog() {
+fn cfbs_run_answers_states_flushes_its_tlog_on_sighup_and_exits_cleanly_on_sigterm() {
     let dir = tempfile::tempdir().expect("tempdir");
     let tlog = dir.path().join("run.tlog");
     let mut child = Command::new(env!("CARGO_BIN_EXE_cfbs"))
@@ -209,6 +220,14 @@ fn cfbs_run_answers_states_and_exits_cleanly_on_sigterm_with_its_tlog() {
         hil::run(&sock, &mut sim, trim, &config, std::future::pending(), &mut |_, _| {}).await.expect("flight")
     });
     assert_eq!(stats.frames, 200);
+    // SIGHUP: logged, the tlog flushed to disk, still flying.
+    let status = Command::new("kill").args(["-HUP", &child.id().to_string()]).status().expect("kill -HUP");
+    assert!(status.success());
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(child.try_wait().expect("try_wait").is_none(), "SIGHUP must not stop the daemon");
+    let [states, answers] =
+        mavlogdump_counts(&tlog, &["HIL_STATE_QUATERNION", "HIL_ACTUATOR_CONTROLS"]).try_into().expect("two counts");
+    assert_eq!((states, answers), (200, 200), "the tlog is on disk after SIGHUP");
     let status = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().expect("kill");
     assert!(status.success());
     let exit = child.wait().expect("wait");
@@ -218,4 +237,61 @@ fn cfbs_run_answers_states_and_exits_cleanly_on_sigterm_with_its_tlog() {
     let [states, answers] =
         mavlogdump_counts(&tlog, &["HIL_STATE_QUATERNION", "HIL_ACTUATOR_CONTROLS"]).try_into().expect("two counts");
     assert_eq!((states, answers), (200, 200));
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn tighter_surface_limits_fly_the_same_over_udp_as_in_process() {
+    // The wire's full scale is fixed (±30°): a 10° SURF_LIM clamps the command to 10° and the
+    // simulator applies 10°, not its own 25° limit.
+    let scenario = paper();
+    let airframe = Airframe::f16();
+    let mut opts = defaults();
+    for a in ["SURF_LIM_AIL=10", "SURF_LIM_ELE=10", "SURF_LIM_RUD=10"] {
+        cfbs::params::assign(&mut opts.settings, a).expect("valid");
+    }
+    let in_process = runner::run(&scenario, &airframe, &opts).expect("in-process run");
+    let udp = demo::fly(&scenario, &airframe, &opts, false, None, &mut |_, _| {}).await.expect("udp flight");
+    assert!(!udp.metrics.diverged && !in_process.metrics.diverged, "{:?}", udp.metrics);
+    assert_same(&udp.metrics, &in_process.metrics);
+    let applied = udp.trace.rows.iter().map(|r| r.surfaces[1].abs()).fold(0.0, f64::max);
+    assert!(applied <= 10f64.to_radians() + 1e-6, "elevator applied {}°", applied.to_degrees());
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn a_pinned_vehicle_peer_is_the_only_sender_answered() {
+    use sim_bridge::wire::dialect::{MavHeader, MavMessage};
+    use sim_bridge::wire::{encode, hil_state_quaternion, GeoOrigin, MAX_FRAME_LEN};
+    let (sim, mut core) = paper_core();
+    let daemon = UdpSocket::bind("127.0.0.1:0").await.expect("daemon");
+    let to = daemon.local_addr().expect("addr");
+    let (stranger, pinned) =
+        (UdpSocket::bind("127.0.0.1:0").await.expect("a"), UdpSocket::bind("127.0.0.1:0").await.expect("b"));
+    let config = LinkConfig { peer: Some(pinned.local_addr().expect("addr")), ..LinkConfig::default() };
+    let stop = Notify::new();
+    let mut observer = NoObserver;
+    let o = sim.observe();
+    let state = |k: u64| {
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let msg = MavMessage::HIL_STATE_QUATERNION(hil_state_quaternion(&o, 5_000 * k, &GeoOrigin::default()));
+        let n = encode(&MavHeader { system_id: 1, component_id: 25, sequence: k as u8 }, &msg, &mut buf);
+        buf[..n].to_vec()
+    };
+    let driver = async {
+        let mut buf = [0u8; 512];
+        // the stranger speaks first and long: never answered, never locked to
+        for k in 1..=5 {
+            stranger.send_to(&state(k), to).await.expect("send");
+        }
+        let answer = tokio::time::timeout(Duration::from_millis(300), stranger.recv(&mut buf)).await;
+        assert!(answer.is_err(), "the stranger was answered");
+        pinned.send_to(&state(6), to).await.expect("send");
+        let n =
+            tokio::time::timeout(Duration::from_secs(2), pinned.recv(&mut buf)).await.expect("answer").expect("recv");
+        assert!(n > 0);
+        stop.notify_one();
+    };
+    let (stats, ()) =
+        tokio::join!(run_vehicle_link(&daemon, &mut core, &config, None, &mut observer, stop.notified()), driver);
+    let stats = stats.expect("link");
+    assert_eq!((stats.core.foreign, stats.answers), (5, 1), "{stats:?}");
 }

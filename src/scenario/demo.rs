@@ -61,16 +61,40 @@ pub struct DemoResult {
     pub sim: HilStats,
 }
 
-/// Records a trace row per step and stops the flight when the aircraft leaves the envelope.
-struct Recorder<'a> {
-    trace: Trace,
-    diverged: bool,
+/// Records a trace row per step (from the simulator's truth message beside each state) and
+/// notifies `stop` when the aircraft leaves the envelope: the observer of a demo flight, public
+/// so tests can fly the daemon through their own links.
+#[derive(Debug)]
+pub struct TraceRecorder<'a> {
+    /// The rows so far.
+    pub trace: Trace,
+    /// The aircraft left the envelope (recording stopped there).
+    pub diverged: bool,
     stop: &'a Notify,
     scenario: &'a Scenario,
     scorer: record::Scorer,
 }
 
-impl StepObserver for Recorder<'_> {
+impl<'a> TraceRecorder<'a> {
+    /// An empty recorder for `scenario` (room for all its frames), notifying `stop` on departure.
+    pub fn new(scenario: &'a Scenario, surface_limit: [f64; 3], stop: &'a Notify) -> Self {
+        let frames = (scenario.duration_s / scenario.plant.sample_time_s).round() as usize;
+        TraceRecorder {
+            trace: Trace { name: scenario.name.clone(), surface_limit, rows: Vec::with_capacity(frames) },
+            diverged: false,
+            stop,
+            scenario,
+            scorer: record::Scorer::for_plant(&scenario.plant),
+        }
+    }
+
+    /// The figures of the recorded flight (departures included).
+    pub fn metrics(&self) -> Metrics {
+        runner::metrics(&self.trace, self.diverged)
+    }
+}
+
+impl StepObserver for TraceRecorder<'_> {
     fn on_step(&mut self, truth: Option<&CFBS_SIM_TRUTH_DATA>, core: &VehicleCore) {
         let Some(truth) = truth else { return };
         if self.diverged {
@@ -109,20 +133,13 @@ pub async fn fly(
     let pacing = if realtime { Pacing::Realtime } else { Pacing::Lockstep };
     let config = HilConfig {
         frames: Some(frames),
-        surface_limits: limits,
         origin: GeoOrigin::default(),
         ..HilConfig::for_sim(daemon_addr, pacing, &sim)
     };
     let link_config = LinkConfig { program: Some(scenario.clone()), ..LinkConfig::default() };
     let stop_sim = Notify::new();
     let stop_daemon = Notify::new();
-    let mut recorder = Recorder {
-        trace: Trace { name: scenario.name.clone(), surface_limit: limits, rows: Vec::with_capacity(frames as usize) },
-        diverged: false,
-        stop: &stop_sim,
-        scenario,
-        scorer: record::Scorer::for_plant(&scenario.plant),
-    };
+    let mut recorder = TraceRecorder::new(scenario, limits, &stop_sim);
     let trim = Command { throttle: trim_point.throttle, surfaces: trim_point.surfaces };
     let started = Instant::now();
     let sim_side = async {
@@ -138,9 +155,8 @@ pub async fn fly(
     let wall_s = started.elapsed().as_secs_f64();
     let sim_stats = sim_stats?;
     let link_stats = link_stats?;
-    let metrics = runner::metrics(&recorder.trace, recorder.diverged);
     Ok(DemoResult {
-        metrics,
+        metrics: recorder.metrics(),
         frames: sim_stats.frames,
         trace: recorder.trace,
         wall_s,

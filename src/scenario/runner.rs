@@ -5,7 +5,7 @@
 //! over UDP:
 //! 1. the truth now and the delayed observation the simulator returned last become
 //!    CFBS_SIM_TRUTH and HIL_STATE_QUATERNION (stamped t_k);
-//! 2. the daemon's [`VehicleCore`] answers the state with the scenario's setpoint at t_k
+//! 2. the daemon's [`VehicleCore`](crate::daemon::vehicle::VehicleCore) answers the state with the scenario's setpoint at t_k
 //!    (dt from the time stamps) — HIL_ACTUATOR_CONTROLS;
 //! 3. a trace row is recorded from the truth and the core ([`record::row`]);
 //! 4. the answer, decoded as the simulator decodes it, flies the next frame.
@@ -15,92 +15,20 @@
 //! controller's nominal model at the state the controller saw.
 
 use sim_bridge::airframe::Airframe;
-use sim_bridge::sim::{Command, Observation, Simulator};
+use sim_bridge::sim::{Command, Observation};
 use sim_bridge::wire::{
-    hil_state_quaternion, sim_time_usec, sim_truth, surfaces_from_actuator_controls, GeoOrigin, WireError,
+    hil_state_quaternion, sim_time_usec, sim_truth, surfaces_from_actuator_controls, GeoOrigin, SURFACE_SCALE_RAD,
 };
 
 use super::record;
 use super::trace::Trace;
-use crate::control::aircraft::{AircraftController, AircraftSettings, Measurement, Setpoint, TrimPoint};
-use crate::control::pid::{PidController, PidSettings};
-use crate::control::{wrap_pi, ConfigError};
-use crate::daemon::vehicle::{CoreConfig, Flier, VehicleCore};
-use sim_bridge::scenario::{PlantError, Scenario};
+use crate::control::aircraft::Measurement;
+use crate::control::wrap_pi;
+use sim_bridge::scenario::Scenario;
 
-/// Which controller flies.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Baseline {
-    /// The controller under test, as configured.
-    None,
-    /// The same, adaptation off (no network).
-    NoNn,
-    /// The same gains on the exact model (aero scale 1), no network.
-    ExactModel,
-    /// The PX4-style PID cascade.
-    Pid,
-    /// The same CFBS with integral action on z1 instead of the networks (and θ̂ off).
-    NoNnIntegral,
-    /// Incremental NDI on the rates with the same outer loop (networks and θ̂ off).
-    Indi,
-}
-
-/// Bandwidth of the `indi` baseline's gyro and surface low-pass, rad/s.
-pub const INDI_FILTER_RADPS: f64 = 40.0;
-
-/// Integral gains [α, β, μ] of the `no-nn-integral` baseline, 1/s²: k1²/4 per channel at the
-/// defaults' k1 (a critically damped PI outer loop).
-pub fn integral_gains(k1: [f64; 3]) -> [f64; 3] {
-    k1.map(|k| k * k / 4.0)
-}
-
-impl Baseline {
-    /// Every baseline, in report order.
-    pub const ALL: [Baseline; 5] =
-        [Baseline::NoNn, Baseline::NoNnIntegral, Baseline::ExactModel, Baseline::Pid, Baseline::Indi];
-
-    /// The controller under test and every baseline, in report order.
-    pub const EVERY: [Baseline; 6] =
-        [Baseline::None, Baseline::NoNn, Baseline::NoNnIntegral, Baseline::ExactModel, Baseline::Pid, Baseline::Indi];
-
-    /// The name used in reports and on the command line (`none` for the controller under test).
-    pub fn name(&self) -> &'static str {
-        match self {
-            Baseline::None => "none",
-            Baseline::NoNn => "no-nn",
-            Baseline::ExactModel => "exact-model",
-            Baseline::Pid => "pid",
-            Baseline::NoNnIntegral => "no-nn-integral",
-            Baseline::Indi => "indi",
-        }
-    }
-
-    /// The name in campaign files and summaries: `cfbs` for the controller under test, else
-    /// [`Baseline::name`].
-    pub fn label(&self) -> &'static str {
-        match self {
-            Baseline::None => "cfbs",
-            b => b.name(),
-        }
-    }
-
-    /// The baseline a campaign label names (`cfbs` = the controller under test).
-    pub fn from_name(name: &str) -> Option<Baseline> {
-        Baseline::EVERY.into_iter().find(|b| b.label() == name)
-    }
-}
-
-/// Settings of a run.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RunOptions {
-    /// The CFBS settings (the scenario's plant overrides `aero_scale`).
-    pub settings: AircraftSettings,
-    /// The PID baseline's settings.
-    pub pid: PidSettings,
-    /// Which controller flies.
-    pub baseline: Baseline,
-}
+pub use crate::daemon::flight::{
+    core_for, integral_gains, plant_for, setpoint_at, Baseline, RunError, RunOptions, INDI_FILTER_RADPS,
+};
 
 /// Per-channel figures [α, β, μ].
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
@@ -157,20 +85,6 @@ pub struct RunResult {
     pub steps: u64,
 }
 
-/// Why a run could not start.
-#[derive(Debug, thiserror::Error)]
-pub enum RunError {
-    /// The plant (trim, simulator settings) could not be built.
-    #[error(transparent)]
-    Plant(#[from] PlantError),
-    /// The controller's answer did not decode (it is never non-finite; a bug if seen).
-    #[error("controller answer: {0}")]
-    Wire(WireError),
-    /// A controller setting was refused.
-    #[error("controller settings: {0}")]
-    Controller(#[from] ConfigError),
-}
-
 /// A simulator observation as the controller's measurement, directly (no wire encoding): for
 /// tuning tools that fly the plant without the vehicle core.
 pub fn measure(o: &Observation) -> Measurement {
@@ -185,12 +99,6 @@ pub fn measure(o: &Observation) -> Measurement {
     }
 }
 
-/// The simulator and trim for a scenario's plant and initial condition.
-pub fn plant_for(scenario: &Scenario, airframe: &Airframe) -> Result<(Simulator, TrimPoint), RunError> {
-    let (sim, cmd) = scenario.plant_sim(airframe)?;
-    Ok((sim, TrimPoint { surfaces: cmd.surfaces, throttle: cmd.throttle }))
-}
-
 /// True when the aircraft has left the envelope a run is scored in (or its state is not finite).
 pub fn out_of_envelope(o: &Observation) -> bool {
     let a = &o.air;
@@ -199,70 +107,9 @@ pub fn out_of_envelope(o: &Observation) -> bool {
     !finite || record::outside_envelope(a.alpha_rad, a.beta_rad, a.vt_mps) || a.alt_m < 0.0
 }
 
-/// The controller `opts` selects for `scenario`, in a vehicle core ready for its first state.
-pub fn core_for(
-    scenario: &Scenario,
-    airframe: &Airframe,
-    opts: &RunOptions,
-    trim_point: TrimPoint,
-) -> Result<VehicleCore, RunError> {
-    let mut settings = opts.settings;
-    let plant = &scenario.plant;
-    settings.aero_scale = plant.controller_aero_scale;
-    if let Some(xcg) = plant.controller_xcg {
-        settings.xcg = xcg;
-    }
-    // the nominal model's per-group errors (the overall scale travels in the settings)
-    let mut nominal = airframe.clone().with_aero_scales(plant.controller_aero());
-    let flier = match opts.baseline {
-        Baseline::Pid => Flier::Pid(Box::new(PidController::new(opts.pid.sharing(&settings), trim_point)?)),
-        b => {
-            if b == Baseline::NoNnIntegral {
-                // NN1 as a pure integrator: ζ ≡ 1 (a huge width), no leak, e = z, so
-                // Ŵ1ᵀζ1 = Σ Ŵ = ki ∫ z1 per channel; NN2 and θ̂ off
-                settings.rbf_width = 1e6;
-                settings.xi1 = [1.0 / crate::control::aircraft::NODES as f64; crate::control::aircraft::NODES];
-                settings.nn1_channel_gain = integral_gains(settings.k1);
-                settings.nn1_channel_sigma = [1.0; 3];
-                settings.sigma1 = 0.0;
-                settings.nn2_channel_gain = [0.0; 3];
-                settings.update_law = crate::control::UpdateLaw::Compensated;
-                settings.nn_input = crate::control::aircraft::NnInput::TrackingError;
-                settings.effectiveness_gain = 0.0;
-            }
-            if b == Baseline::Indi {
-                settings.inner_loop = crate::control::aircraft::InnerLoop::Indi {
-                    filter_radps: INDI_FILTER_RADPS,
-                    actuator_radps: sim_bridge::sim::ActuatorConfig::default().lag_bandwidth_radps.unwrap_or(20.2),
-                };
-                settings.saturation_compensation = false;
-                settings.effectiveness_gain = 0.0;
-            }
-            if b == Baseline::ExactModel {
-                settings.aero_scale = 1.0;
-                settings.xcg = sim_bridge::sim::SimConfig::default().xcg_chord;
-                nominal = airframe.clone();
-            }
-            Flier::Cfbs(Box::new(AircraftController::new(settings, &nominal, trim_point)?))
-        }
-    };
-    let config = CoreConfig { nominal_dt_s: scenario.plant.sample_time_s, ..CoreConfig::default() };
-    let mut core = VehicleCore::new(flier, trim_point, setpoint_at(scenario, 0), config);
-    if matches!(opts.baseline, Baseline::NoNn | Baseline::ExactModel | Baseline::Indi) {
-        core.set_adaptation_frozen(true);
-    }
-    Ok(core)
-}
-
-/// The scenario's setpoint at sim time `time_usec`.
-pub fn setpoint_at(scenario: &Scenario, time_usec: u64) -> Setpoint {
-    let sp = scenario.setpoint_at(time_usec as f64 / 1e6);
-    Setpoint { alpha_rad: sp.alpha_rad, beta_rad: sp.beta_rad, mu_rad: sp.mu_rad, airspeed_mps: sp.airspeed_mps }
-}
-
 /// Flies `scenario` on `airframe` with the controller `opts` selects.
 ///
-/// The controller sits in the daemon's [`VehicleCore`] and sees exactly what it would see over
+/// The controller sits in the daemon's [`VehicleCore`](crate::daemon::vehicle::VehicleCore) and sees exactly what it would see over
 /// UDP: each frame's state goes through HIL_STATE_QUATERNION's integer units, its answer through
 /// HIL_ACTUATOR_CONTROLS' normalised floats, and the truth through CFBS_SIM_TRUTH — only the
 /// sockets are missing. A lockstep flight of the daemon therefore gives the same figures.
@@ -296,12 +143,20 @@ pub fn run(scenario: &Scenario, airframe: &Airframe, opts: &RunOptions) -> Resul
         let sp = setpoint_at(scenario, t_usec);
         core.set_setpoint(sp);
         let state = hil_state_quaternion(&seen, t_usec, &origin);
+        // Time only moves forward here: every state is answered.
         let (answer, _) = core.on_state(&state, true);
         let mut row = record::row(&truth, &core);
         scorer.score(&mut row, [sp.alpha_rad, sp.beta_rad, sp.mu_rad]);
         trace.rows.push(row);
-        let (surfaces, throttle) = surfaces_from_actuator_controls(&answer, limits).map_err(RunError::Wire)?;
-        seen = sim.step(&Command { throttle, surfaces });
+        let command = match answer {
+            Some(a) => {
+                let (surfaces, throttle) =
+                    surfaces_from_actuator_controls(&a, SURFACE_SCALE_RAD).map_err(RunError::Wire)?;
+                Command { throttle, surfaces }
+            }
+            None => sim.command(),
+        };
+        seen = sim.step(&command);
         flown += 1;
     }
     let metrics = metrics(&trace, diverged);

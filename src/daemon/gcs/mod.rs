@@ -203,6 +203,8 @@ pub struct Gcs {
     stats: GcsStats,
     link_alive: bool,
     boot: Instant,
+    /// Parameter saves, on a writer thread (coalesced, atomic); none without a params file.
+    persister: Option<params::persist::Persister>,
 }
 
 fn text50(s: &str) -> mavlink_core::types::CharArray<50> {
@@ -217,7 +219,13 @@ fn text50(s: &str) -> mavlink_core::types::CharArray<50> {
 impl Gcs {
     /// A service started at `now`.
     pub fn new(config: GcsConfig, now: Instant) -> Self {
+        let persister = config.params_file.clone().and_then(|p| {
+            params::persist::Persister::start(p.clone())
+                .map_err(|e| tracing::error!("{}: no parameter writer thread, writes not saved: {e}", p.display()))
+                .ok()
+        });
         Gcs {
+            persister,
             telemetry: Telemetry::new(config.origin, now),
             config,
             metadata: Metadata::new(),
@@ -227,6 +235,11 @@ impl Gcs {
             link_alive: false,
             boot: now,
         }
+    }
+
+    /// Unsigned traffic may still be admitted (signing off, or unsigned reads allowed).
+    pub fn allows_unsigned_reads(&self) -> bool {
+        !self.config.signing || self.config.allow_unsigned_reads
     }
 
     /// Our (system, component).
@@ -264,8 +277,14 @@ impl Gcs {
         self.telemetry.next_due()
     }
 
-    /// Queues the telemetry due at `now`.
+    /// Queues the telemetry due at `now` (and a STATUSTEXT for each parameter save that failed).
     pub fn due(&mut self, now: Instant, core: &VehicleCore) {
+        let failed: Vec<String> =
+            self.persister.iter().flat_map(|w| w.outcomes()).filter_map(Result::err).map(|e| e.to_string()).collect();
+        for e in failed {
+            tracing::warn!("parameter applied but not saved: {e}");
+            self.statustext(MavSeverity::MAV_SEVERITY_ERROR, &format!("param not saved: {e}"));
+        }
         let mut msgs = Vec::new();
         self.telemetry.due(now, core, self.link_alive, &mut msgs);
         self.outbox.extend(msgs.into_iter().map(Outgoing::Msg));
@@ -460,11 +479,9 @@ impl Gcs {
             SetOutcome::Unchanged { index } => index,
             SetOutcome::Applied { index, value } => {
                 self.stats.param_writes += 1;
-                if let Some(path) = &self.config.params_file {
-                    if let Err(e) = params::persist::persist(path, &[(params::table()[index].name, value)]) {
-                        tracing::warn!("{name} applied but not saved: {e}");
-                        self.statustext(MavSeverity::MAV_SEVERITY_ERROR, &format!("{name} not saved: {e}"));
-                    }
+                // Saved on the writer thread (coalesced); failures come back through `due`.
+                if let Some(w) = &self.persister {
+                    w.save(params::table()[index].name, value);
                 }
                 index
             }

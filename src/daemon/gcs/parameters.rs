@@ -84,7 +84,12 @@ pub fn set(name: &str, value: f32, core: &mut VehicleCore) -> SetOutcome {
         }
         return refused(format!("{name} needs a restart: set it in the file"));
     }
-    if let Err(e) = def.set(&mut s, v).and_then(|()| params::check_consistent(&s)) {
+    // Checked against the nominal airframe the controller already holds (no re-parse).
+    let consistent = |s: &AircraftSettings| match core.flier() {
+        Flier::Cfbs(c) => params::check_consistent_with(s, c.nominal()),
+        Flier::Pid(_) => Ok(()),
+    };
+    if let Err(e) = def.set(&mut s, v).and_then(|()| consistent(&s)) {
         return refused(e);
     }
     if let Err(e) = set_settings(core, s) {
