@@ -147,7 +147,7 @@ def check_basic(port, expected_file):
         fail("out-of-range write answered %r, not the old 12.5" % refused)
     if param_set(m, "CFBS_K1_A", float("nan")) != 12.5:
         fail("NaN write not refused")
-    if param_set(m, "CFBS_NN_INPUT", 1.0) != 0.0:
+    if param_set(m, "CFBS_NN_INPUT", 0.0) != 1.0:
         fail("restart-only CFBS_NN_INPUT changed live")
     t = m.recv_match(type="STATUSTEXT", blocking=True, timeout=1.0)
     if t is not None:

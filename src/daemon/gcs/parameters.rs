@@ -141,7 +141,7 @@ mod tests {
         assert!(reason.contains("finite"), "{reason}");
         let SetOutcome::Refused { index: None, reason } = set("NOPE", 1.0, &mut c) else { panic!() };
         assert!(reason.contains("no parameter NOPE"), "{reason}");
-        let SetOutcome::Refused { reason, .. } = set("CFBS_NN_INPUT", 1.0, &mut c) else { panic!() };
+        let SetOutcome::Refused { reason, .. } = set("CFBS_NN_INPUT", 0.0, &mut c) else { panic!() };
         assert!(reason.contains("restart"), "{reason}");
         assert_eq!(settings_of(&c).k1[0], 12.5, "refusals keep the value");
     }
