@@ -3,7 +3,7 @@
 use std::io::Write;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
-use std::time::{SystemTime, UNIX_EPOCH};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use clap::{Parser, Subcommand, ValueEnum};
 
@@ -11,7 +11,7 @@ use crate::campaign::{self, Campaign, CampaignError, CampaignOptions, Shard};
 use crate::control::aircraft::AircraftSettings;
 use crate::daemon::gcs::{Gcs, GcsConfig};
 use crate::daemon::{Daemon, GroundStations, LinkConfig, LinkError};
-use crate::link::{signing, EndpointSpec, GcsLink, TlogError, TlogWriter};
+use crate::link::{probe, signing, EndpointSpec, GcsLink, TlogError, TlogWriter};
 use crate::params::{self, ParamError};
 use crate::scenario::demo::{self, DemoError};
 use crate::scenario::report::{self, ReportError};
@@ -100,6 +100,23 @@ pub enum Cmd {
     /// Campaigns: grids and Monte Carlo draws of scenario runs, on all cores, sharded, merged.
     #[command(subcommand)]
     Campaign(CampaignCmd),
+    /// Probe a running daemon's ground-station endpoint (udpin) like a ground station: exit 0
+    /// when its HEARTBEAT answers (container health checks), 1 otherwise.
+    Ping {
+        /// The daemon's udpin ground-station endpoint, host:port.
+        #[arg(default_value = "127.0.0.1:14551")]
+        target: String,
+        /// Give up after this long.
+        #[arg(long, default_value_t = 3000)]
+        timeout_ms: u64,
+        /// Also require system_status ACTIVE: controller engaged and states arriving from the
+        /// simulator (STANDBY or CRITICAL fail).
+        #[arg(long)]
+        active: bool,
+        /// MAVLink 2 signing key file, for a daemon run with `--signing-key`.
+        #[arg(long)]
+        signing_key: Option<PathBuf>,
+    },
 }
 
 /// `cfbs campaign ...`
@@ -313,6 +330,9 @@ pub enum CliError {
     Campaign(#[from] CampaignError),
     #[error("{0}")]
     Usage(String),
+    /// `cfbs ping` got no (or not the wanted) answer.
+    #[error("ping: {0}")]
+    Ping(String),
 }
 
 fn settings_from(params: &Option<PathBuf>, set: &[String]) -> Result<AircraftSettings, ParamError> {
@@ -575,7 +595,41 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
             params::load(&file)?;
             writeln!(out, "{}: ok", file.display())?;
         }
+        Cmd::Ping { target, timeout_ms, active, signing_key } => {
+            cmd_ping(&target, Duration::from_millis(timeout_ms), active, signing_key.as_deref(), out)?;
+        }
     }
+    Ok(())
+}
+
+fn cmd_ping(
+    target: &str,
+    timeout: Duration,
+    active: bool,
+    signing_key: Option<&Path>,
+    out: &mut impl Write,
+) -> Result<(), CliError> {
+    use std::net::ToSocketAddrs;
+    let addr = target
+        .to_socket_addrs()
+        .map_err(|e| CliError::Ping(format!("{target}: {e} (expected host:port)")))?
+        .next()
+        .ok_or_else(|| CliError::Ping(format!("{target}: resolves to nothing")))?;
+    let signing = signing_key.map(signing::load_key).transpose()?.map(signing::signing_data);
+    let reply =
+        runtime()?.block_on(probe::ping(addr, timeout, signing.as_ref())).map_err(|e| CliError::Ping(e.to_string()))?;
+    let status = format!("{:?}", reply.system_status);
+    let status = status.trim_start_matches("MAV_STATE_");
+    let line = format!(
+        "cfbs at {}: HEARTBEAT in {} ms, system_status {status}, {}",
+        reply.from,
+        reply.elapsed.as_millis(),
+        if reply.armed { "engaged" } else { "disengaged" }
+    );
+    if active && reply.system_status != sim_bridge::wire::dialect::MavState::MAV_STATE_ACTIVE {
+        return Err(CliError::Ping(format!("{line}: not ACTIVE")));
+    }
+    writeln!(out, "{line}")?;
     Ok(())
 }
 

@@ -465,7 +465,13 @@ pub fn run_hil(airframe: &Airframe, args: &RunArgs, out: &mut impl Write) -> Res
             local = %socket.local_addr()?, %target, ?pacing, frame_s = sim.config().frame_s, frames = ?config.frames,
             "sim-bridge HIL endpoint up"
         );
-        let stats = hil::run(&socket, &mut sim, trim, &config, shutdown_signal(), &mut |_, _| {}).await?;
+        // A name (a container's service name) is followed to a new address; an IP literal is not.
+        let named = args.cfbs.parse::<std::net::SocketAddr>().is_err();
+        let stats = if named {
+            hil::run_named(&socket, &mut sim, trim, &config, &args.cfbs, shutdown_signal(), &mut |_, _| {}).await?
+        } else {
+            hil::run(&socket, &mut sim, trim, &config, shutdown_signal(), &mut |_, _| {}).await?
+        };
         Ok::<_, CliError>(stats)
     })?;
     let s = &stats;

@@ -251,6 +251,42 @@ async fn garbage_stale_and_refused_answers_are_counted_not_fatal() {
 }
 
 #[tokio::test]
+async fn a_controller_that_moves_is_followed_by_name() {
+    // The endpoint starts at a silent address (the controller's old address after a container
+    // restart); its name, here `localhost:<port>`, now leads to a live controller.
+    const N: u64 = 20;
+    let (mut sim, trim) = plant();
+    let endpoint = udp().await;
+    let old = udp().await;
+    let controller = udp().await;
+    let config = lockstep_config(addr(&old), N);
+    let name = format!("localhost:{}", addr(&controller).port());
+    let (stop_tx, stop_rx) = oneshot::channel();
+    let run = async {
+        let r = hil::run_named(&endpoint, &mut sim, trim, &config, &name, std::future::pending(), &mut |_, _| {}).await;
+        let _ = stop_tx.send(());
+        r
+    };
+    let reply = |_, t| vec![frame(&MavMessage::HIL_ACTUATOR_CONTROLS(answer(&trim, t, true)), 0)];
+    let (stats, _seen) = tokio::join!(run, peer(controller, reply, stop_rx));
+    let stats = stats.expect("run");
+    assert_eq!((stats.frames, stats.retargets), (N, 1), "{stats:?}");
+    // resent every 100 ms while the old address was silent, for about RENAME_AFTER
+    assert!(stats.resends >= 8, "{stats:?}");
+    let mut buf = [0u8; 2048];
+    assert!(old.try_recv_from(&mut buf).is_ok(), "the first frames went to the old address");
+
+    // an IP literal given to `run` is never looked up: the frames stay at the silent address
+    let (mut sim, trim) = plant();
+    let config = lockstep_config(addr(&old), N);
+    let stats =
+        hil::run(&endpoint, &mut sim, trim, &config, tokio::time::sleep(Duration::from_millis(1500)), &mut |_, _| {})
+            .await
+            .expect("run");
+    assert_eq!((stats.frames, stats.retargets), (0, 0), "{stats:?}");
+}
+
+#[tokio::test]
 async fn nobody_listening_is_not_fatal() {
     let (mut sim, trim) = plant();
     let endpoint = udp().await;

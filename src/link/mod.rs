@@ -2,6 +2,7 @@
 //! UDP peer table and signing).
 
 pub mod peers;
+pub mod probe;
 pub mod signing;
 pub mod tlog;
 

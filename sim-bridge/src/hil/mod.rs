@@ -31,6 +31,13 @@
 //! socket when nobody listens, resets, unreachable networks) are counted in
 //! [`HilStats::socket_errors`] and logged; lockstep keeps resending. Commands are accepted from
 //! any source address.
+//!
+//! # A controller that moves
+//! [`run_named`] is given the controller's host name as well (`--cfbs cfbs:14560` in a container
+//! network): while no command has come for [`RENAME_AFTER`] (a restarted container usually
+//! comes back on a new address), the name is looked up again, at most once per
+//! [`RENAME_AFTER`] and on a helper thread so pacing is not disturbed, and frames go to the
+//! new address from then on ([`HilStats::retargets`] counts the moves).
 
 mod lateness;
 mod ticker;
@@ -38,7 +45,7 @@ mod ticker;
 use std::future::Future;
 use std::io;
 use std::net::SocketAddr;
-use std::sync::Arc;
+use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
@@ -151,6 +158,8 @@ pub struct HilStats {
     pub trim_fallbacks: u64,
     /// Send and transient receive errors (carried on).
     pub socket_errors: u64,
+    /// Times the controller's host name moved to a new address ([`run_named`]).
+    pub retargets: u64,
     /// HEARTBEAT frames sent.
     pub heartbeats: u64,
     /// Codec counters of everything received.
@@ -207,6 +216,7 @@ impl HilStats {
             resends: 0,
             trim_fallbacks: 0,
             socket_errors: 0,
+            retargets: 0,
             heartbeats: 0,
             codec: CodecStats::default(),
             wall_s: 0.0,
@@ -254,11 +264,41 @@ pub async fn run(
     shutdown: impl Future<Output = ()>,
     on_frame: &mut dyn FnMut(u64, f64),
 ) -> Result<HilStats, HilError> {
+    run_inner(socket, sim, trim, config, None, shutdown, on_frame).await
+}
+
+/// [`run`], with the controller's address given as `host:port` too (`config.target` is its
+/// first lookup): while the controller is silent the name is looked up again and the frames
+/// follow it to a new address (see the module docs).
+pub async fn run_named(
+    socket: &UdpSocket,
+    sim: &mut Simulator,
+    trim: Command,
+    config: &HilConfig,
+    host_port: &str,
+    shutdown: impl Future<Output = ()>,
+    on_frame: &mut dyn FnMut(u64, f64),
+) -> Result<HilStats, HilError> {
+    run_inner(socket, sim, trim, config, Some(Rename::new(host_port)), shutdown, on_frame).await
+}
+
+async fn run_inner(
+    socket: &UdpSocket,
+    sim: &mut Simulator,
+    trim: Command,
+    config: &HilConfig,
+    rename: Option<Rename>,
+    shutdown: impl Future<Output = ()>,
+    on_frame: &mut dyn FnMut(u64, f64),
+) -> Result<HilStats, HilError> {
     config.validate()?;
     let shutdown = std::pin::pin!(shutdown);
     let mut ep = Endpoint {
         socket,
         config,
+        target: config.target,
+        rename,
+        last_answer: Instant::now(),
         stats: HilStats::new(config.pacing),
         tx: Tx::new(config),
         rx: vec![0u8; RX_LEN],
@@ -333,9 +373,61 @@ fn transient(e: &io::Error) -> bool {
     )
 }
 
+/// Silence from the controller after which its host name is looked up again.
+pub const RENAME_AFTER: Duration = Duration::from_secs(1);
+
+/// Looks the controller's `host:port` up again on a helper thread while it is silent.
+struct Rename {
+    host_port: String,
+    pending: Option<mpsc::Receiver<io::Result<Vec<SocketAddr>>>>,
+    last_lookup: Option<Instant>,
+}
+
+impl Rename {
+    fn new(host_port: &str) -> Self {
+        Rename { host_port: host_port.to_string(), pending: None, last_lookup: None }
+    }
+
+    /// Starts a lookup when none is running and the last began [`RENAME_AFTER`] ago; returns
+    /// the result of a finished one.
+    fn poll(&mut self) -> Option<io::Result<Vec<SocketAddr>>> {
+        if let Some(rx) = &self.pending {
+            return match rx.try_recv() {
+                Ok(r) => {
+                    self.pending = None;
+                    Some(r)
+                }
+                Err(mpsc::TryRecvError::Empty) => None,
+                Err(mpsc::TryRecvError::Disconnected) => {
+                    self.pending = None;
+                    None
+                }
+            };
+        }
+        if self.last_lookup.is_none_or(|t| t.elapsed() >= RENAME_AFTER) {
+            self.last_lookup = Some(Instant::now());
+            let (tx, rx) = mpsc::channel();
+            let host_port = self.host_port.clone();
+            let spawned = std::thread::Builder::new().name("hil-lookup".into()).spawn(move || {
+                use std::net::ToSocketAddrs;
+                let _ = tx.send(host_port.to_socket_addrs().map(Iterator::collect));
+            });
+            if spawned.is_ok() {
+                self.pending = Some(rx);
+            }
+        }
+        None
+    }
+}
+
 struct Endpoint<'a> {
     socket: &'a UdpSocket,
     config: &'a HilConfig,
+    /// Where frames go now: `config.target`, or where the controller's name moved.
+    target: SocketAddr,
+    rename: Option<Rename>,
+    /// The last valid command (or the start).
+    last_answer: Instant,
     stats: HilStats,
     tx: Tx,
     rx: Vec<u8>,
@@ -360,8 +452,31 @@ impl Endpoint<'_> {
     }
 
     async fn send(&mut self) {
-        if let Err(e) = self.socket.send_to(self.tx.bytes(), self.config.target).await {
+        if let Err(e) = self.socket.send_to(self.tx.bytes(), self.target).await {
             self.socket_error("send", &e);
+        }
+    }
+
+    /// While the controller is silent, follows its host name to a new address.
+    fn follow_rename(&mut self) {
+        if self.last_answer.elapsed() < RENAME_AFTER {
+            return;
+        }
+        let Some(rename) = self.rename.as_mut() else { return };
+        match rename.poll() {
+            Some(Ok(addrs)) => {
+                // Keep the address family of the socket.
+                let family = self.target.is_ipv4();
+                if let Some(&addr) = addrs.iter().find(|a| a.is_ipv4() == family) {
+                    if addr != self.target {
+                        tracing::info!(host = %rename.host_port, from = %self.target, to = %addr, "controller moved: frames follow it");
+                        self.target = addr;
+                        self.stats.retargets += 1;
+                    }
+                }
+            }
+            Some(Err(e)) => tracing::debug!(host = %rename.host_port, error = %e, "controller lookup failed"),
+            None => {}
         }
     }
 
@@ -422,6 +537,10 @@ impl Endpoint<'_> {
         self.stats.commands += commands;
         self.stats.stale_commands += stale;
         self.stats.refused_commands += refused;
+        // any answer, stale or refused too, shows the controller is at this address
+        if commands + stale + refused > 0 {
+            self.last_answer = Instant::now();
+        }
         out
     }
 
@@ -452,6 +571,7 @@ impl Endpoint<'_> {
                         }
                     }
                     () = tokio::time::sleep_until(resend_at) => {
+                        self.follow_rename();
                         self.send().await;
                         self.stats.resends += 1;
                         tracing::debug!(time_usec = t_us, resends = self.stats.resends, "no answer: frame sent again");
@@ -563,6 +683,7 @@ impl Endpoint<'_> {
             }
             let now = sim.observe();
             self.build(&seen, &now);
+            self.follow_rename();
             while Instant::now() < d {
                 std::hint::spin_loop();
             }
