@@ -14,6 +14,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
+. docker/lib.sh
 started=$(date +%s)
 
 log() { printf 'docker/test.sh: %s\n' "$*"; }
@@ -33,19 +34,7 @@ else
   engine=podman
   # netavark + aardvark-dns: the network backend whose DNS resolves compose service names
   # (Debian's podman 4.3 falls back on CNI without them, and CNI has no DNS here).
-  need=()
-  for p in podman runc podman-compose netavark aardvark-dns; do
-    dpkg-query -W -f '${Status}' "$p" 2> /dev/null | grep -q 'install ok installed' || need+=("$p")
-  done
-  if [ ${#need[@]} -gt 0 ]; then
-    if [ "$(id -u)" != 0 ]; then
-      log "missing ${need[*]}; installing needs root"; exit 1
-    fi
-    log "installing ${need[*]} (apt-get)"
-    export DEBIAN_FRONTEND=noninteractive
-    apt-get update -qq
-    apt-get install -y -qq --no-install-recommends "${need[@]}" > /dev/null
-  fi
+  install_missing docker/test.sh podman runc podman-compose netavark aardvark-dns
   if [ -z "${CONTAINERS_CONF:-}" ]; then
     # crun refuses hybrid cgroups here; without the ulimits setrlimit fails (NOTES.md).
     cat > "$work/containers.conf" << 'EOF'
@@ -82,7 +71,7 @@ cleanup() {
   rm -rf "$stage" "$work"
   exit "$rc"
 }
-trap cleanup EXIT
+on_exit cleanup
 
 container() { $engine ps -aq --filter "label=com.docker.compose.project=$project" --filter "label=com.docker.compose.service=$1"; }
 
@@ -121,7 +110,7 @@ t0=$(date +%s.%N)
 "${compose[@]}" build cfbs > "$work/build.log" 2>&1 || { cat "$work/build.log"; exit 1; }
 t1=$(date +%s.%N)
 size=$($engine image inspect -f '{{.Size}}' "$CFBS_IMAGE")
-log "image $CFBS_IMAGE built in $(awk "BEGIN { printf \"%.1f\", $t1 - $t0 }") s: $((size / 1000000)) MB"
+log "image $CFBS_IMAGE built in $(seconds_between "$t0" "$t1") s: $((size / 1000000)) MB"
 
 # --- up, fly, tune, restart, lose the link, down ----------------------------------------------
 CFBS_UP_EPOCH=$(date +%s.%N)
