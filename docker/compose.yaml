@@ -8,15 +8,15 @@
 #   CFBS_GCS_BIND   host address the ground-station port is published on (default 127.0.0.1;
 #                   0.0.0.0 lets other machines fly the vehicle: set a signing key first)
 #   CFBS_GCS_PORT   host UDP port (default 14551)
-#   CFBS_IMAGE      image tag (default cfbs:latest)
-#   CFBS_TARGET     Dockerfile stage (default runtime; docker/test.sh builds `local`)
+#   CFBS_IMAGE      image tag (default cfbs:latest; docker/test.sh builds its own and runs
+#                   this file with --no-build)
 
 x-cfbs-image: &cfbs-image
   image: ${CFBS_IMAGE:-cfbs:latest}
   build:
     context: ..
     dockerfile: docker/Dockerfile
-    target: ${CFBS_TARGET:-runtime}
+    target: runtime
 
 services:
   cfbs:

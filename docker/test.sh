@@ -3,9 +3,10 @@
 #
 # Engine: Docker (`docker compose`) when a Docker engine answers, else Podman with
 # podman-compose (installed with apt-get when missing; root). No registry is needed: the image is
-# the Dockerfile's `local` stage (FROM scratch), fed with this checkout's release binaries, the
-# shared libraries `ldd` lists, /bin/sh and params/; the compose file is the one users run, with
-# CFBS_TARGET=local and a test image tag, project name and host port.
+# the Dockerfile's `runtime` stage, with this checkout's release binaries standing in for the
+# builder stage (--build-context builder=...) and, when debian:bookworm-slim cannot be pulled, a
+# Debian bookworm base made with debootstrap (minbase) and imported. The compose file is the one
+# users run, with the test's image tag (`up --no-build`), project name and host port.
 #
 # Asserts with pymavlink from the host (docker/gcs_check.py): HEARTBEAT through the published
 # port, roll following MAV_CMD_USER_1 bank setpoints, both health checks, a PARAM_SET that
@@ -22,9 +23,9 @@ log() { printf 'docker/test.sh: %s\n' "$*"; }
 work=$(mktemp -d /tmp/cfbs-docker-test.XXXXXX)
 project="cfbs-test-$$"
 export CFBS_IMAGE="localhost/cfbs-test:$$"
-export CFBS_TARGET=local
 export CFBS_GCS_BIND=127.0.0.1
-stage="$root/docker/.local"
+base=docker.io/library/debian:bookworm-slim
+made_base=
 
 # --- engine -------------------------------------------------------------------------------
 if command -v docker > /dev/null && docker info > /dev/null 2>&1 && docker compose version > /dev/null 2>&1; then
@@ -68,7 +69,8 @@ cleanup() {
   $engine network rm "${project}_flight" > /dev/null 2>&1
   $engine volume rm "${project}_cfbs-params" > /dev/null 2>&1
   $engine rmi -f "$CFBS_IMAGE" > /dev/null 2>&1
-  rm -rf "$stage" "$work"
+  [ -n "$made_base" ] && $engine rmi -f "$made_base" > /dev/null 2>&1
+  rm -rf "$work"
   exit "$rc"
 }
 on_exit cleanup
@@ -84,33 +86,34 @@ else
   py="$work/venv/bin/python"
 fi
 
-# --- the image from local parts -------------------------------------------------------------
+# --- the image: the runtime stage, from local parts ------------------------------------------
 cargo build --release --locked --workspace --bins --quiet
-rm -rf "$stage"
-rootfs="$stage/rootfs"
-mkdir -p "$rootfs/usr/local/bin" "$rootfs/bin" "$rootfs/etc" "$rootfs/usr/share/cfbs" "$stage/state"
-cp target/release/cfbs target/release/sim-bridge "$rootfs/usr/local/bin/"
-cp "$(command -v dash)" "$rootfs/bin/sh"
-for bin in "$rootfs/usr/local/bin/cfbs" "$rootfs/usr/local/bin/sim-bridge" "$rootfs/bin/sh"; do
-  for lib in $(ldd "$bin" | grep -o '/[^ ]*'); do
-    mkdir -p "$rootfs$(dirname "$lib")"
-    cp -L "$lib" "$rootfs$lib"
-  done
-done
-printf 'root:x:0:0:root:/root:/bin/sh\ncfbs:x:10001:10001:cfbs:/var/lib/cfbs:/usr/sbin/nologin\n' > "$rootfs/etc/passwd"
-printf 'root:x:0:\ncfbs:x:10001:\n' > "$rootfs/etc/group"
-cp -r params "$rootfs/usr/share/cfbs/params"
-cp params/default.toml "$stage/state/params.toml"
+mkdir -p "$work/binaries/out/usr/local/bin"
+cp target/release/cfbs target/release/sim-bridge "$work/binaries/out/usr/local/bin/"
+t0=$(date +%s.%N)
+if ! $engine image inspect "$base" > /dev/null 2>&1 && ! timeout 300 $engine pull -q "$base" > /dev/null 2>&1; then
+  install_missing docker/test.sh debootstrap
+  mirror=${DEBIAN_MIRROR:-http://deb.debian.org/debian}
+  log "no $base to pull: a Debian bookworm base with debootstrap from $mirror"
+  debootstrap --variant=minbase bookworm "$work/debian" "$mirror" > "$work/debootstrap.log" 2>&1 \
+    || { tail -n 20 "$work/debootstrap.log"; exit 1; }
+  rm -rf "$work"/debian/var/cache/apt/* "$work"/debian/var/lib/apt/lists/* "$work"/debian/usr/share/{doc,man,locale}/*
+  made_base="localhost/cfbs-test-debian:$$"
+  tar -C "$work/debian" -c . | $engine import -q - "$made_base" > /dev/null
+  base=$made_base
+fi
+t1=$(date +%s.%N)
+$engine build -q -f docker/Dockerfile --target runtime --build-arg RUNTIME_BASE="$base" \
+  --build-context builder="$work/binaries" -t "$CFBS_IMAGE" . > "$work/build.log" 2>&1 || { cat "$work/build.log"; exit 1; }
+t2=$(date +%s.%N)
+size=$($engine image inspect -f '{{.Size}}' "$CFBS_IMAGE")
+base_size=$($engine image inspect -f '{{.Size}}' "$base")
+log "image $CFBS_IMAGE (runtime stage on $base): $((size / 1000000)) MB, of which the base $((base_size / 1000000)) MB;" \
+  "base $(seconds_between "$t0" "$t1") s, build $(seconds_between "$t1" "$t2") s"
 
 # a free UDP port on the host for the published ground-station port
 CFBS_GCS_PORT=$($py -c 'import socket; s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 export CFBS_GCS_PORT
-
-t0=$(date +%s.%N)
-"${compose[@]}" build cfbs > "$work/build.log" 2>&1 || { cat "$work/build.log"; exit 1; }
-t1=$(date +%s.%N)
-size=$($engine image inspect -f '{{.Size}}' "$CFBS_IMAGE")
-log "image $CFBS_IMAGE built in $(seconds_between "$t0" "$t1") s: $((size / 1000000)) MB"
 
 # --- up, fly, tune, restart, lose the link, down ----------------------------------------------
 CFBS_UP_EPOCH=$(date +%s.%N)
