@@ -3,13 +3,15 @@
 #   docker compose -f docker/compose.yaml up --build   # builds this file's `runtime` stage
 #   docker build -f docker/Dockerfile -t cfbs .       # the same, from the repository root
 #
-# Stages: `builder`, the workspace's pinned Rust (rust-version 1.85) running
-# `cargo build --release --locked`; `runtime`, Debian slim with a non-root user, both binaries and
-# params/. Without a registry (docker/test.sh on CI) the runtime stage is built from local parts:
+# Stages: `builder`, a pinned Rust running `cargo build --release --locked`; `runtime`, Debian
+# slim with a non-root user, both binaries and params/. The builder is Rust 1.89, not the
+# workspace's declared rust-version (1.85): Cargo.lock's nalgebra 0.35 and wide 1.7 need 1.89,
+# mavlink-core/-bindgen 0.21 and sha2 0.11 need 1.88, and cargo 1.85 refuses to build them.
+# Without a registry (docker/test.sh on CI) the runtime stage is built from local parts:
 # `--build-context builder=<dir holding out/usr/local/bin/{cfbs,sim-bridge}>` stands in for the
 # builder stage and `--build-arg RUNTIME_BASE=<a local Debian bookworm image>` for the base.
 
-ARG RUST_IMAGE=docker.io/library/rust:1.85-slim-bookworm
+ARG RUST_IMAGE=docker.io/library/rust:1.89-slim-bookworm
 ARG RUNTIME_BASE=docker.io/library/debian:bookworm-slim
 
 FROM ${RUST_IMAGE} AS builder

@@ -14,7 +14,6 @@
 # with `sim` stopped, then a clean `down`. Everything it started is removed on exit, also on failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-root=$PWD
 . docker/lib.sh
 started=$(date +%s)
 
@@ -26,6 +25,34 @@ export CFBS_IMAGE="localhost/cfbs-test:$$"
 export CFBS_GCS_BIND=127.0.0.1
 base=docker.io/library/debian:bookworm-slim
 made_base=
+engine=
+compose=(true)
+
+cleanup() {
+  local rc=$?
+  set +e
+  if [ -z "$engine" ]; then
+    rm -rf "$work"
+    exit "$rc"
+  fi
+  if [ "$rc" != 0 ]; then
+    log "FAILED (exit $rc); container logs:"
+    for s in cfbs sim; do
+      c=$(container "$s" 2> /dev/null)
+      [ -n "$c" ] && { echo "--- $s"; $engine logs --tail 40 "$c" 2>&1; }
+    done
+  fi
+  "${compose[@]}" down -v > "$work/down.log" 2>&1
+  # podman-compose 1.0 leaves the network and, with `down -v` after a failed `up`, maybe the volume.
+  $engine ps -aq --filter "label=com.docker.compose.project=$project" | xargs -r $engine rm -f > /dev/null 2>&1
+  $engine network rm "${project}_flight" > /dev/null 2>&1
+  $engine volume rm "${project}_cfbs-params" > /dev/null 2>&1
+  $engine rmi -f "$CFBS_IMAGE" > /dev/null 2>&1
+  [ -n "$made_base" ] && $engine rmi -f "$made_base" > /dev/null 2>&1
+  rm -rf "$work"
+  exit "$rc"
+}
+on_exit cleanup
 
 # --- engine -------------------------------------------------------------------------------
 if command -v docker > /dev/null && docker info > /dev/null 2>&1 && docker compose version > /dev/null 2>&1; then
@@ -53,27 +80,6 @@ EOF
 fi
 log "engine: $engine"
 
-cleanup() {
-  local rc=$?
-  set +e
-  if [ "$rc" != 0 ]; then
-    log "FAILED (exit $rc); container logs:"
-    for s in cfbs sim; do
-      c=$(container "$s" 2> /dev/null)
-      [ -n "$c" ] && { echo "--- $s"; $engine logs --tail 40 "$c" 2>&1; }
-    done
-  fi
-  "${compose[@]}" down -v > "$work/down.log" 2>&1
-  # podman-compose 1.0 leaves the network and, with `down -v` after a failed `up`, maybe the volume.
-  $engine ps -aq --filter "label=com.docker.compose.project=$project" | xargs -r $engine rm -f > /dev/null 2>&1
-  $engine network rm "${project}_flight" > /dev/null 2>&1
-  $engine volume rm "${project}_cfbs-params" > /dev/null 2>&1
-  $engine rmi -f "$CFBS_IMAGE" > /dev/null 2>&1
-  [ -n "$made_base" ] && $engine rmi -f "$made_base" > /dev/null 2>&1
-  rm -rf "$work"
-  exit "$rc"
-}
-on_exit cleanup
 
 container() { $engine ps -aq --filter "label=com.docker.compose.project=$project" --filter "label=com.docker.compose.service=$1"; }
 
