@@ -1,6 +1,7 @@
 //! The daemon flying sim-bridge over real UDP on 127.0.0.1 (port 0): lockstep parity with the
 //! in-process runner, real-time pacing, a simulator killed and restarted mid-flight, the
-//! `cfbs run` binary under SIGTERM, and the tlog read back by pymavlink's mavlogdump.py.
+//! `cfbs run` binary under SIGTERM, the tlog read back by pymavlink's mavlogdump.py, and
+//! `cfbs ping` (the containers' health check) against `cfbs run`.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -294,4 +295,69 @@ async fn a_pinned_vehicle_peer_is_the_only_sender_answered() {
         tokio::join!(run_vehicle_link(&daemon, &mut core, &config, None, &mut observer, stop.notified()), driver);
     let stats = stats.expect("link");
     assert_eq!((stats.core.foreign, stats.answers), (5, 1), "{stats:?}");
+}
+
+fn ping(args: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_cfbs")).arg("ping").args(args).output().expect("cfbs ping");
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    (out.status.success(), text)
+}
+
+#[test]
+fn cfbs_ping_reports_the_daemons_status_and_fails_without_one() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_cfbs"))
+        .args(["run", "--vehicle", "127.0.0.1:0", "--gcs", "udpin:127.0.0.1:0"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn cfbs run");
+    let mut lines = BufReader::new(child.stdout.take().expect("stdout")).lines();
+    let mut addr_on = |what: &str| -> std::net::SocketAddr {
+        let line = lines.next().expect("a line").expect("utf-8");
+        assert!(line.contains(what), "{line:?}");
+        line.rsplit(' ').next().expect("address").parse().unwrap_or_else(|e| panic!("{line:?}: {e}"))
+    };
+    let vehicle = addr_on("vehicle link");
+    let gcs = addr_on("ground station").to_string();
+
+    // engaged, no simulator yet: CRITICAL, which --active refuses
+    let (ok, text) = ping(&[&gcs]);
+    assert!(ok && text.contains("system_status CRITICAL, engaged"), "{text}");
+    let (ok, text) = ping(&[&gcs, "--active"]);
+    assert!(!ok && text.contains("not ACTIVE"), "{text}");
+
+    // a simulator flying in real time: ACTIVE
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
+    let (flown, active) = rt.block_on(async {
+        let (mut sim, trim): (_, SimCommand) = paper().plant_sim(&Airframe::f16()).expect("sim");
+        let sock = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+        let config = HilConfig::for_sim(vehicle, Pacing::Realtime, &sim);
+        let stop = Notify::new();
+        let mut on_frame = |_, _| {};
+        let flight = hil::run(&sock, &mut sim, trim, &config, stop.notified(), &mut on_frame);
+        let probe = async {
+            tokio::time::sleep(Duration::from_millis(300)).await;
+            let gcs = gcs.clone();
+            let r = tokio::task::spawn_blocking(move || ping(&[&gcs, "--active"])).await.expect("ping");
+            stop.notify_one();
+            r
+        };
+        let (stats, active) = tokio::join!(flight, probe);
+        (stats.expect("flight").frames, active)
+    });
+    assert!(flown > 0);
+    assert!(active.0 && active.1.contains("system_status ACTIVE"), "{}", active.1);
+
+    // the simulator gone: CRITICAL again once the daemon declares the link lost (200 ms)
+    std::thread::sleep(Duration::from_millis(400));
+    let (ok, text) = ping(&[&gcs, "--active"]);
+    assert!(!ok && text.contains("CRITICAL"), "{text}");
+
+    let status = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().expect("kill");
+    assert!(status.success());
+    assert!(child.wait().expect("wait").success());
+
+    // nobody there: a timeout, exit 1
+    let (ok, text) = ping(&[&gcs, "--timeout-ms", "300"]);
+    assert!(!ok && text.contains("no HEARTBEAT"), "{text}");
 }
