@@ -11,8 +11,6 @@
 # controller sets it) and campaign-merge.yaml, run with the image's paths mapped to this
 # checkout; the same byte-identical check. Stops every daemon it started (by pid) and removes
 # its folder, also on failure.
-#
-# Skips (exit 0, loudly) only when this checkout's cfbs has no `campaign` command yet.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 root=$PWD
@@ -24,18 +22,6 @@ campaign=params/campaigns/quick.toml
 shards=4
 cargo build --release --locked --bin cfbs --quiet
 cfbs="$root/target/release/cfbs"
-if ! "$cfbs" campaign --help > /dev/null 2> "${TMPDIR:-/tmp}/cfbs-campaign-probe.$$"; then
-  if grep -q "unrecognized subcommand 'campaign'" "${TMPDIR:-/tmp}/cfbs-campaign-probe.$$"; then
-    rm -f "${TMPDIR:-/tmp}/cfbs-campaign-probe.$$"
-    log "SKIPPED: this cfbs has no \`campaign\` command yet (issue 8); nothing was tested"
-    exit 0
-  fi
-  cat "${TMPDIR:-/tmp}/cfbs-campaign-probe.$$" >&2
-  rm -f "${TMPDIR:-/tmp}/cfbs-campaign-probe.$$"
-  exit 1
-fi
-rm -f "${TMPDIR:-/tmp}/cfbs-campaign-probe.$$"
-
 if [ "$(id -u)" != 0 ]; then
   log "needs root (slurmd runs jobs as their user; munged and the apt-get install too)"
   exit 1
