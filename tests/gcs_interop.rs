@@ -287,7 +287,8 @@ impl MavProxy {
 
     /// `exit`, then the whole console.
     fn exit(mut self) -> Vec<String> {
-        self.send("exit");
+        // End of input ends MAVProxy (its input loop exits on EOF); a typed `exit` is an
+        // unknown command unless `requireexit` is set, and would print as one.
         drop(self.stdin.take());
         let exited = self.child.wait_timeout_or_kill(Duration::from_secs(10));
         while let Ok((_, l)) = self.lines.recv_timeout(Duration::from_millis(200)) {
