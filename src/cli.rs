@@ -117,6 +117,23 @@ pub enum Cmd {
         #[arg(long)]
         signing_key: Option<PathBuf>,
     },
+    /// Measure every performance figure with its anchor in one run (simulator vs JSBSim,
+    /// controller step, in process, lockstep vs UDP ping-pong, real time at 200 Hz and 1 kHz,
+    /// daemon RSS) and check issue 13's targets. About 2 minutes; `--quick` about 20 s.
+    Bench {
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// Short runs (for tests; the figures are not the quoted ones).
+        #[arg(long)]
+        quick: bool,
+        /// Only these sections (repeatable).
+        #[arg(long, value_enum)]
+        only: Vec<crate::bench::Section>,
+        /// A Python that can `import jsbsim` (default: .venv/bin/python when present, else python3).
+        #[arg(long)]
+        python: Option<PathBuf>,
+    },
 }
 
 /// `cfbs campaign ...`
@@ -326,6 +343,9 @@ pub enum CliError {
     SigningKey(#[from] signing::SigningKeyError),
     #[error("cannot encode JSON: {0}")]
     Json(#[from] serde_json::Error),
+    /// The benchmark failed.
+    #[error(transparent)]
+    Bench(#[from] crate::bench::BenchError),
     #[error(transparent)]
     Campaign(#[from] CampaignError),
     #[error("{0}")]
@@ -597,6 +617,14 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
         }
         Cmd::Ping { target, timeout_ms, active, signing_key } => {
             cmd_ping(&target, Duration::from_millis(timeout_ms), active, signing_key.as_deref(), out)?;
+        }
+        Cmd::Bench { json, quick, only, python } => {
+            let report = crate::bench::run(&crate::bench::BenchOptions { quick, only, python, daemon_exe: None })?;
+            if json {
+                writeln!(out, "{}", serde_json::to_string(&report)?)?;
+            } else {
+                crate::bench::write_text(&report, out)?;
+            }
         }
     }
     Ok(())

@@ -16,10 +16,12 @@
 //!   metadata), and the `Daemon` loop (tokio).
 //! - [`link`]: the daemon's link layer: ground-station endpoints and peers, signing, telemetry
 //!   logs.
+//! - [`bench`]: `cfbs bench`, every performance figure with its anchor, in one run.
 //! - [`cli`]: the command line (the binary is a thin wrapper).
 //!
 //! The simulated aircraft, its nominal model and the wire live in [`sim_bridge`].
 
+pub mod bench;
 pub mod campaign;
 pub mod cli;
 pub mod control;

@@ -3,6 +3,10 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
+/// Counts allocations per thread, so `cfbs bench` can show the control step makes none.
+#[global_allocator]
+static ALLOC: cfbs::bench::CountingAlloc = cfbs::bench::CountingAlloc;
+
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))

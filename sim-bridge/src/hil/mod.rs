@@ -241,7 +241,7 @@ pub enum HilError {
 /// Real time: the endpoint is woken this long before each deadline and spins the rest.
 const WAKE_LEAD: Duration = Duration::from_micros(500);
 /// Real time: the first frame's deadline is this long after the start (the ticker gets going).
-const START_DELAY: Duration = Duration::from_millis(2);
+pub const START_DELAY: Duration = Duration::from_millis(2);
 /// Safety net if the ticker thread is late or gone (tokio's timer is ~1–2 ms coarse).
 const TIMER_BACKSTOP: Duration = Duration::from_millis(3);
 /// HEARTBEAT period, wall time.

@@ -1,0 +1,2 @@
+import json
+print(json.dumps({"error": "the JSBSim anchor script is not written yet"}))

@@ -1,0 +1,102 @@
+//! The simulator's open-loop frame rate, and JSBSim's F-16 at the same condition and frame.
+
+use std::path::Path;
+use std::process::{Command as Process, Stdio};
+use std::time::Instant;
+
+use serde::Serialize;
+use sim_bridge::airframe::Airframe;
+use sim_bridge::sim::{SimConfig, Simulator};
+use sim_bridge::trim::{trim, Manoeuvre, TrimRequest};
+
+use super::BenchError;
+
+/// The JSBSim anchor (flies JSBSim's F-16 through its Python module; see the script).
+const JSBSIM_ANCHOR: &str = include_str!("../../scripts/jsbsim_anchor.py");
+
+/// The simulator against JSBSim.
+#[derive(Debug, Clone, Serialize)]
+pub struct SimFigures {
+    /// Frames/s of trimmed open-loop flight at the default integrator and frame.
+    pub frames_per_s: f64,
+    /// The frame, s.
+    pub frame_s: f64,
+    /// JSBSim's F-16 frames/s at the same condition and frame (`None`: not importable).
+    pub jsbsim_frames_per_s: Option<f64>,
+    /// JSBSim's version.
+    pub jsbsim_version: Option<String>,
+    /// `frames_per_s / jsbsim_frames_per_s`.
+    pub ratio: Option<f64>,
+    /// Why JSBSim's figure is absent, when it is.
+    pub jsbsim_note: Option<String>,
+}
+
+/// Frames/s of `seconds` of trimmed open-loop flight at the paper's condition.
+fn open_loop(airframe: &Airframe, seconds: f64) -> Result<(f64, f64), BenchError> {
+    let t = trim(
+        airframe,
+        &TrimRequest {
+            speed_mps: sim_bridge::cli::PAPER_SPEED_MPS,
+            altitude_m: sim_bridge::cli::PAPER_ALTITUDE_M,
+            xcg_chord: 0.35,
+            manoeuvre: Manoeuvre::Level,
+        },
+    )
+    .map_err(|e| BenchError::Setup(e.to_string()))?;
+    let config = SimConfig::default();
+    let mut sim = Simulator::new(airframe.clone(), config, t.body_state(), t.command())
+        .map_err(|e| BenchError::Setup(e.to_string()))?;
+    let frames = (seconds / config.frame_s).round() as u64;
+    let c = t.command();
+    let start = Instant::now();
+    for _ in 0..frames {
+        std::hint::black_box(sim.step(&c));
+    }
+    Ok((frames as f64 / start.elapsed().as_secs_f64(), config.frame_s))
+}
+
+fn default_python() -> std::path::PathBuf {
+    let venv = Path::new(".venv/bin/python");
+    if venv.exists() {
+        venv.to_path_buf()
+    } else {
+        "python3".into()
+    }
+}
+
+/// JSBSim's frames/s and version, or why not.
+fn jsbsim(python: &Path, seconds: f64, frame_s: f64) -> Result<(f64, String), String> {
+    let out = Process::new(python)
+        .args(["-c", JSBSIM_ANCHOR, "--seconds", &seconds.to_string(), "--dt", &frame_s.to_string()])
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|e| format!("cannot run {}: {e}", python.display()))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text.lines().last().unwrap_or("");
+    let v: serde_json::Value =
+        serde_json::from_str(line).map_err(|_| format!("{} printed no JSON: {}", python.display(), text.trim()))?;
+    if let Some(e) = v.get("error").and_then(|e| e.as_str()) {
+        return Err(e.to_string());
+    }
+    let fps = v.get("frames_per_s").and_then(serde_json::Value::as_f64).ok_or("no frames_per_s in its output")?;
+    let version = v.get("jsbsim_version").and_then(|e| e.as_str()).unwrap_or("?").to_string();
+    Ok((fps, version))
+}
+
+/// Both figures; `python` may import `jsbsim` (default: `.venv/bin/python`, else `python3`).
+pub fn measure(airframe: &Airframe, seconds: f64, python: Option<&Path>) -> Result<SimFigures, BenchError> {
+    let (frames_per_s, frame_s) = open_loop(airframe, seconds)?;
+    let python = python.map_or_else(default_python, Path::to_path_buf);
+    let (jsbsim_frames_per_s, jsbsim_version, jsbsim_note) = match jsbsim(&python, seconds, frame_s) {
+        Ok((f, v)) => (Some(f), Some(v), None),
+        Err(e) => (None, None, Some(e)),
+    };
+    Ok(SimFigures {
+        frames_per_s,
+        frame_s,
+        jsbsim_frames_per_s,
+        jsbsim_version,
+        ratio: jsbsim_frames_per_s.map(|j| frames_per_s / j),
+        jsbsim_note,
+    })
+}
