@@ -73,6 +73,10 @@ pub struct Adaptation<const L: usize, const N: usize> {
     /// Per-output-channel gain Γ (the update is Ŵ̇ = Ξ(ζeᵀΓ − σŴ); Γ = I in the paper).
     channel_gain: SVector<f64, N>,
     channel_sigma: SVector<f64, N>,
+    /// The σ-decay factors exp(−ξ_j σ s_ch dt) for the `dt` they were computed for: the step
+    /// is constant in flight, so the L·N exponentials are computed once, not every update.
+    /// Cleared by every setting that enters them.
+    decay: Option<(f64, SMatrix<f64, L, N>)>,
 }
 
 impl<const L: usize, const N: usize> Adaptation<L, N> {
@@ -88,6 +92,7 @@ impl<const L: usize, const N: usize> Adaptation<L, N> {
             frozen: false,
             channel_gain: SVector::repeat(1.0),
             channel_sigma: SVector::repeat(1.0),
+            decay: None,
         })
     }
 
@@ -103,6 +108,7 @@ impl<const L: usize, const N: usize> Adaptation<L, N> {
     pub fn set_config(&mut self, cfg: AdaptationConfig<L>) -> Result<(), ConfigError> {
         cfg.validate()?;
         self.cfg = cfg;
+        self.decay = None;
         Ok(())
     }
 
@@ -159,6 +165,7 @@ impl<const L: usize, const N: usize> Adaptation<L, N> {
             return Err(ConfigError::NonPositive { what: "channel sigma multiplier", value: g });
         }
         self.channel_sigma = scale;
+        self.decay = None;
         Ok(())
     }
 
@@ -172,12 +179,19 @@ impl<const L: usize, const N: usize> Adaptation<L, N> {
         if self.frozen || dt.is_nan() || dt <= 0.0 {
             return;
         }
+        let decay = match self.decay {
+            Some((d, m)) if d == dt => m,
+            _ => {
+                let (cfg, sigma) = (&self.cfg, &self.channel_sigma);
+                let m = SMatrix::from_fn(|j, ch| (-cfg.gain[j] * cfg.sigma * sigma[ch] * dt).exp());
+                self.decay = Some((dt, m));
+                m
+            }
+        };
         for j in 0..L {
-            let xi = self.cfg.gain[j];
-            let drive = dt * xi * zeta[j];
+            let drive = dt * self.cfg.gain[j] * zeta[j];
             for ch in 0..N {
-                let decay = (-xi * self.cfg.sigma * self.channel_sigma[ch] * dt).exp();
-                self.w[(j, ch)] = decay * self.w[(j, ch)] + drive * self.channel_gain[ch] * e[ch];
+                self.w[(j, ch)] = decay[(j, ch)] * self.w[(j, ch)] + drive * self.channel_gain[ch] * e[ch];
             }
         }
         self.project();
@@ -217,6 +231,27 @@ mod tests {
         }
         assert!(a.set_channel_sigma(Vector2::new(-1.0, 1.0)).is_err());
         assert!(a.set_channel_sigma(Vector2::new(f64::NAN, 1.0)).is_err());
+    }
+
+    #[test]
+    fn the_cached_decay_follows_dt_and_every_setting_that_enters_it() {
+        // pure decay from W = 1: after one update each entry is exp(−ξ_j σ s_ch dt)
+        let decay_of = |a: &mut Adaptation<3, 2>, dt: f64| {
+            a.set_weights(SMatrix::repeat(1.0));
+            a.update(&Vector3::zeros(), &Vector2::zeros(), dt);
+            *a.weights()
+        };
+        let expect =
+            |sigma: f64, s: [f64; 2], dt: f64, j: usize, ch: usize| (-cfg(100.0).gain[j] * sigma * s[ch] * dt).exp();
+        let mut a = Adaptation::<3, 2>::new(cfg(100.0)).expect("valid");
+        for (dt, sigma, s) in [(0.005, 0.1, [1.0, 1.0]), (0.02, 0.1, [1.0, 1.0]), (0.005, 0.1, [1.0, 1.0])] {
+            let w = decay_of(&mut a, dt);
+            assert_eq!(w[(2, 1)], expect(sigma, s, dt, 2, 1), "dt {dt}");
+        }
+        a.set_channel_sigma(Vector2::new(1.0, 4.0)).expect("valid");
+        assert_eq!(decay_of(&mut a, 0.005)[(1, 1)], expect(0.1, [1.0, 4.0], 0.005, 1, 1));
+        a.set_config(AdaptationConfig { sigma: 0.3, ..cfg(100.0) }).expect("valid");
+        assert_eq!(decay_of(&mut a, 0.005)[(0, 0)], expect(0.3, [1.0, 4.0], 0.005, 0, 0));
     }
 
     #[test]

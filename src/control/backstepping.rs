@@ -319,7 +319,13 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
             let xi = *self.comp[i].xi();
             let z = x_tilde - xi;
             // stored for the next interval's update (irrelevant if this step faults: reset)
-            self.zeta_prev[i] = self.rbf[i].basis(&input.nn_input[i]);
+            // (block i's network often sees block i−1's input through the same basis: reuse it)
+            self.zeta_prev[i] = if i > 0 && input.nn_input[i] == input.nn_input[i - 1] && self.rbf[i] == self.rbf[i - 1]
+            {
+                self.zeta_prev[i - 1]
+            } else {
+                self.rbf[i].basis(&input.nn_input[i])
+            };
             let delta_hat = self.weights[i].estimate(&self.zeta_prev[i]);
             let mut v = self.k[i].component_mul(&x_tilde) + model.f[i] + delta_hat - xc_dot;
             if i > 0 {
