@@ -500,8 +500,8 @@ pub fn run_hil(airframe: &Airframe, args: &RunArgs, out: &mut impl Write) -> Res
         if pacing == Pacing::Realtime {
             writeln!(
                 out,
-                "  lateness   p50 {:.1} us, p99 {:.1} us, max {:.1} us",
-                s.lateness_us_p50, s.lateness_us_p99, s.lateness_us_max
+                "  lateness   p50 {:.1} us, p99 {:.1} us, max {:.1} us; drift {:.1} us",
+                s.lateness_us_p50, s.lateness_us_p99, s.lateness_us_max, s.drift_us
             )?;
         }
     }

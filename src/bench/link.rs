@@ -67,9 +67,9 @@ pub struct RealtimeFigures {
     pub lateness_us: Quantiles,
     /// The daemon's answer latency (state datagram received → answer sent), µs.
     pub answer_us: Quantiles,
-    /// Wall time of the flight less the last frame's deadline (the 2 ms start delay and N − 1
-    /// frames), µs: how far the schedule slipped over the whole flight, the last answer's
-    /// wait included (the deadlines are absolute, so a late frame does not push the next ones).
+    /// The last frame's send lateness less the first's, µs: how far the frame clock slipped
+    /// against the wall clock over the flight (the deadlines are absolute, so one late frame
+    /// does not push the next ones).
     pub drift_us: f64,
     /// Frames flown on the trim for want of a command.
     pub trim_fallbacks: u64,
@@ -185,7 +185,7 @@ pub fn realtime(
             p99: r.link.latency_us_p99,
             max: r.link.latency_us_max as f64,
         },
-        drift_us: (r.sim.wall_s - frames.saturating_sub(1) as f64 * frame_s - hil::START_DELAY.as_secs_f64()) * 1e6,
+        drift_us: r.sim.drift_us,
         trim_fallbacks: r.sim.trim_fallbacks,
     })
 }

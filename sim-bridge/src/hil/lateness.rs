@@ -14,11 +14,13 @@ pub(crate) struct Lateness {
     bins: Vec<u64>,
     count: u64,
     max_us: f64,
+    first_us: f64,
+    last_us: f64,
 }
 
 impl Lateness {
     pub(crate) fn new() -> Self {
-        Lateness { bins: vec![0; BINS], count: 0, max_us: 0.0 }
+        Lateness { bins: vec![0; BINS], count: 0, max_us: 0.0, first_us: f64::NAN, last_us: f64::NAN }
     }
 
     fn index(us: f64) -> usize {
@@ -31,6 +33,10 @@ impl Lateness {
 
     /// Records one lateness, µs (negative counts as 0).
     pub(crate) fn record(&mut self, us: f64) {
+        if self.count == 0 {
+            self.first_us = us;
+        }
+        self.last_us = us;
         let us = us.max(0.0);
         self.bins[Self::index(us)] += 1;
         self.count += 1;
@@ -40,6 +46,13 @@ impl Lateness {
     /// Frames recorded.
     pub(crate) fn count(&self) -> u64 {
         self.count
+    }
+
+    /// How far the schedule slipped over the run: the last frame's lateness less the first's,
+    /// µs (the deadlines are absolute, so this is the drift of the frame clock against the
+    /// wall clock; NaN when empty).
+    pub(crate) fn drift_us(&self) -> f64 {
+        self.last_us - self.first_us
     }
 
     /// Largest lateness, µs (0 when empty).

@@ -173,6 +173,9 @@ pub struct HilStats {
     pub lateness_us_p99: f64,
     /// Real time: largest send lateness, µs; NaN in lockstep.
     pub lateness_us_max: f64,
+    /// Real time: the last frame's send lateness less the first's, µs (the frame clock's drift
+    /// against the wall clock over the run; the deadlines are absolute); NaN in lockstep.
+    pub drift_us: f64,
 }
 
 fn codec_json<S: serde::Serializer>(c: &CodecStats, s: S) -> Result<S::Ok, S::Error> {
@@ -223,6 +226,7 @@ impl HilStats {
             lateness_us_p50: f64::NAN,
             lateness_us_p99: f64::NAN,
             lateness_us_max: f64::NAN,
+            drift_us: f64::NAN,
         }
     }
 }
@@ -241,7 +245,7 @@ pub enum HilError {
 /// Real time: the endpoint is woken this long before each deadline and spins the rest.
 const WAKE_LEAD: Duration = Duration::from_micros(500);
 /// Real time: the first frame's deadline is this long after the start (the ticker gets going).
-pub const START_DELAY: Duration = Duration::from_millis(2);
+const START_DELAY: Duration = Duration::from_millis(2);
 /// Safety net if the ticker thread is late or gone (tokio's timer is ~1–2 ms coarse).
 const TIMER_BACKSTOP: Duration = Duration::from_millis(3);
 /// HEARTBEAT period, wall time.
@@ -598,6 +602,7 @@ impl Endpoint<'_> {
             self.stats.lateness_us_p50 = lateness.quantile_us(0.5);
             self.stats.lateness_us_p99 = lateness.quantile_us(0.99);
             self.stats.lateness_us_max = lateness.max_us();
+            self.stats.drift_us = lateness.drift_us();
         }
         r
     }
