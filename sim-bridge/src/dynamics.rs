@@ -94,15 +94,30 @@ impl BodyState {
 
     /// The state as the airframe model sees it.
     pub fn air_state(&self) -> AirState {
+        self.air_state_and_psi().0
+    }
+
+    /// [`BodyState::air_state`] and the heading ψ, rad, from one Euler-angle extraction.
+    pub(crate) fn air_state_and_psi(&self) -> (AirState, f64) {
+        let (phi, theta, psi) = euler_angles(&self.q_ned_from_body);
+        let mut s = self.air_state_without_attitude();
+        s.phi_rad = phi;
+        s.theta_rad = theta;
+        (s, psi)
+    }
+
+    /// [`BodyState::air_state`] without the Euler angles, which cost two `atan2`, an `asin`
+    /// and a `cos`, and which [`Airframe::loads`] never reads: φ and θ are NaN here, so that
+    /// any use of them would show.
+    fn air_state_without_attitude(&self) -> AirState {
         let v = self.v_body_mps;
         let vt = v.norm();
-        let (phi, theta, _) = euler_angles(&self.q_ned_from_body);
         AirState {
             vt_mps: vt,
             alpha_rad: v[2].atan2(v[0]),
             beta_rad: if vt > 0.0 { (v[1] / vt).asin() } else { 0.0 },
-            phi_rad: phi,
-            theta_rad: theta,
+            phi_rad: f64::NAN,
+            theta_rad: f64::NAN,
             p_radps: self.omega_b_radps[0],
             q_radps: self.omega_b_radps[1],
             r_radps: self.omega_b_radps[2],
@@ -131,7 +146,8 @@ pub fn derivative(
     let m = airframe.mass.mass_kg;
     let v_b = x.v_body_mps;
     let w_b = x.omega_b_radps;
-    let s = x.air_state();
+    // φ and θ only matter to a μ disturbance: extracted there, not on every call.
+    let s = x.air_state_without_attitude();
 
     let loads = (physics.aerodynamics || physics.thrust).then(|| airframe.loads(&s, surfaces, xcg_chord));
     let mut force = Vector3::zeros();
@@ -160,7 +176,8 @@ pub fn derivative(
         let dv_dalpha = vt * Vector3::new(-sa * cb, 0.0, ca * cb);
         let dv_dbeta = vt * Vector3::new(-ca * sb, cb, -sa * sb);
         v_body_dot += dv_dalpha * d.x1[0] + dv_dbeta * d.x1[1];
-        let mp = wind::mu_partials(s.alpha_rad, s.beta_rad, s.phi_rad, s.theta_rad);
+        let (phi, theta, _) = euler_angles(&x.q_ned_from_body);
+        let mp = wind::mu_partials(s.alpha_rad, s.beta_rad, phi, theta);
         let rate_about_velocity = d.x1[2] - mp[0] * d.x1[0] - mp[1] * d.x1[1];
         omega_kinematic_b += (v_b / vt) * rate_about_velocity;
     }
@@ -228,8 +245,12 @@ impl BookState {
 
     /// The book's view of a [`BodyState`].
     pub fn from_body(x: &BodyState) -> Self {
-        let s = x.air_state();
-        let (_, _, psi) = euler_angles(&x.q_ned_from_body);
+        let (s, psi) = x.air_state_and_psi();
+        Self::from_air(x, &s, psi)
+    }
+
+    /// [`BookState::from_body`] given `x`'s [`AirState`] `s` and heading `psi`.
+    pub(crate) fn from_air(x: &BodyState, s: &AirState, psi: f64) -> Self {
         BookState {
             vt_mps: s.vt_mps,
             alpha_rad: s.alpha_rad,
@@ -250,7 +271,11 @@ impl BookState {
     /// The book's 13 derivatives of state `x` whose [`BodyDerivative`] is `dx`
     /// (exact kinematics, any forces). μ̇ is returned beside them.
     pub fn rates(x: &BodyState, dx: &BodyDerivative) -> (BookState, f64) {
-        let s = x.air_state();
+        Self::rates_at(x, &x.air_state(), dx)
+    }
+
+    /// [`BookState::rates`] given `x`'s [`AirState`] `s`.
+    pub(crate) fn rates_at(x: &BodyState, s: &AirState, dx: &BodyDerivative) -> (BookState, f64) {
         let e = euler_rates(&dx.omega_kinematic_b, s.phi_rad, s.theta_rad);
         let w = wind::wind_rates(&x.v_body_mps, &dx.v_body_dot, s.phi_rad, s.theta_rad, e[0], e[1]);
         (

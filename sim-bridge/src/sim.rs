@@ -316,6 +316,10 @@ pub struct Simulator {
     rejected_commands: u64,
     history: VecDeque<Observation>,
     noise_rng: rand::rngs::StdRng,
+    /// The derivative [`Simulator::observe`] computed at the end of the last frame, with the
+    /// packed state and time it was computed at: the next frame's first stage is the same
+    /// evaluation (only the command-driven engine and actuator rates are redone).
+    last_derivative: Option<(f64, Packed, Packed)>,
 }
 
 impl Simulator {
@@ -341,10 +345,12 @@ impl Simulator {
             rejected_commands: 0,
             history: VecDeque::with_capacity(delay_frames + 2),
             noise_rng: rand::SeedableRng::seed_from_u64(config.noise.seed),
+            last_derivative: None,
         };
         sim.command = sim.limited(&command);
         sim.surfaces = sim.command.surfaces.to_vector();
-        let obs = sim.observe();
+        let (obs, cached) = sim.observe_with_derivative();
+        sim.last_derivative = Some(cached);
         sim.history.push_back(obs);
         Ok(sim)
     }
@@ -404,14 +410,6 @@ impl Simulator {
             self.command.throttle,
             &d,
         );
-        let mut surf_dot = Vector3::zeros();
-        if let Some(w) = self.config.actuators.lag_bandwidth_radps {
-            let cmd = self.command.surfaces.to_vector();
-            let rl = &self.config.actuators.rate_limit_radps;
-            for i in 0..3 {
-                surf_dot[i] = (w * (cmd[i] - surf[i])).clamp(-rl[i], rl[i]);
-            }
-        }
         let mut out = Packed::zeros();
         out.fixed_rows_mut::<3>(0).copy_from(&dx.pos_ned_dot);
         out.fixed_rows_mut::<3>(3).copy_from(&dx.v_body_dot);
@@ -421,17 +419,52 @@ impl Simulator {
         out[9] = dx.q_dot.k;
         out.fixed_rows_mut::<3>(10).copy_from(&dx.omega_b_dot);
         out[13] = dx.power_dot;
-        out.fixed_rows_mut::<3>(14).copy_from(&surf_dot);
+        self.set_actuator_rates(x, &mut out);
         (out, dx)
+    }
+
+    /// The actuator rates at `x` for the command in force, into `out[14..17]`.
+    fn set_actuator_rates(&self, x: &Packed, out: &mut Packed) {
+        let mut surf_dot = Vector3::zeros();
+        if let Some(w) = self.config.actuators.lag_bandwidth_radps {
+            let cmd = self.command.surfaces.to_vector();
+            let rl = &self.config.actuators.rate_limit_radps;
+            for i in 0..3 {
+                surf_dot[i] = (w * (cmd[i] - x[14 + i])).clamp(-rl[i], rl[i]);
+            }
+        }
+        out.fixed_rows_mut::<3>(14).copy_from(&surf_dot);
+    }
+
+    /// The derivative at the start of a frame: the one the last [`Simulator::observe`] computed
+    /// when the state and time are still those (always, unless the surfaces moved without lag
+    /// or the state was replaced), with the engine and actuator rates of the new command;
+    /// else a fresh evaluation. Bit-identical either way.
+    fn first_stage(&self, t: f64, x: &Packed) -> Packed {
+        match &self.last_derivative {
+            Some((t_c, x_c, dx_c)) if *t_c == t && x_c == x => {
+                let mut out = *dx_c;
+                let e = &self.airframe.engine;
+                out[13] = e.power_rate(x[13], e.gearing_pct(self.command.throttle));
+                self.set_actuator_rates(x, &mut out);
+                out
+            }
+            _ => self.derivative(t, x).0,
+        }
     }
 
     /// The truth now (not delayed).
     pub fn observe(&self) -> Observation {
+        self.observe_with_derivative().0
+    }
+
+    /// [`Simulator::observe`], and the packed derivative it evaluated, with its time and state.
+    fn observe_with_derivative(&self) -> (Observation, (f64, Packed, Packed)) {
         let t = self.time_s();
         let x = pack(&self.body, &self.surfaces);
-        let (_, dx) = self.derivative(t, &x);
-        let (book_dot, mu_dot) = BookState::rates(&self.body, &dx);
-        let air = self.body.air_state();
+        let (out, dx) = self.derivative(t, &x);
+        let (air, psi) = self.body.air_state_and_psi();
+        let (book_dot, mu_dot) = BookState::rates_at(&self.body, &air, &dx);
         let surfaces = Surfaces::from_vector(&self.surfaces);
         let loads = dx
             .loads
@@ -443,12 +476,12 @@ impl Simulator {
         if self.config.physics.thrust {
             force[0] += loads.thrust_n;
         }
-        Observation {
+        let obs = Observation {
             t_s: t,
             frame: self.frame,
             body: self.body,
             air,
-            book: BookState::from_body(&self.body),
+            book: BookState::from_air(&self.body, &air, psi),
             wind: WindAxes::new(&air, &loads),
             surfaces,
             throttle: self.command.throttle,
@@ -456,7 +489,8 @@ impl Simulator {
             x2_dot: dx.omega_b_dot,
             disturbance: self.config.disturbance.at(t),
             specific_force_b_mps2: force / self.airframe.mass.mass_kg,
-        }
+        };
+        (obs, (t, x, out))
     }
 
     /// Flies one frame with `command` and returns the observation `state_delay_s` old
@@ -480,10 +514,10 @@ impl Simulator {
         let mut x = pack(&self.body, &self.surfaces);
         for k in 0..self.substeps {
             let t = t0 + k as f64 * h;
+            let k1 = if k == 0 { self.first_stage(t, &x) } else { self.derivative(t, &x).0 };
             x = match self.config.integrator {
-                Integrator::Euler => x + self.derivative(t, &x).0 * h,
+                Integrator::Euler => x + k1 * h,
                 Integrator::Rk4 => {
-                    let k1 = self.derivative(t, &x).0;
                     let k2 = self.derivative(t + 0.5 * h, &(x + k1 * (0.5 * h))).0;
                     let k3 = self.derivative(t + 0.5 * h, &(x + k2 * (0.5 * h))).0;
                     let k4 = self.derivative(t + h, &(x + k3 * h)).0;
@@ -498,7 +532,8 @@ impl Simulator {
         self.body = body;
         self.surfaces = surfaces;
         self.frame += 1;
-        let obs = self.observe();
+        let (obs, cached) = self.observe_with_derivative();
+        self.last_derivative = Some(cached);
         if self.history.len() > self.delay_frames {
             self.history.pop_front();
         }
@@ -536,5 +571,6 @@ impl Simulator {
     /// Replaces the state (for tests and resets); keeps time and command.
     pub fn set_body(&mut self, body: BodyState) {
         self.body = body;
+        self.last_derivative = None;
     }
 }

@@ -1,7 +1,7 @@
 //! Aerodynamic coefficient build-up (the book's CX, CY, CZ, CL, CM, CN, DLDA, DLDR,
 //! DNDA, DNDR and DAMP functions, assembled as in its subroutine F).
 
-use super::table::{Table1, Table2};
+use super::table::{Axis, Table1, Table2};
 
 /// Damping derivatives versus α (deg), per radian of the non-dimensional rates.
 #[derive(Debug, Clone, PartialEq)]
@@ -96,15 +96,6 @@ pub struct AeroCoefficients {
     pub cn: f64,
 }
 
-fn odd(table: &Table2, beta_deg: f64, alpha_deg: f64) -> f64 {
-    let v = table.eval(beta_deg.abs(), alpha_deg);
-    if beta_deg < 0.0 {
-        -v
-    } else {
-        v
-    }
-}
-
 /// Scales on the aerodynamic build-up: overall, and per coefficient group (a nominal model's
 /// error). 1 everywhere is the data as filed.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -153,6 +144,33 @@ impl AeroData {
         let drdr = input.rudder_rad.to_degrees() / self.rudder_norm_deg;
         let d = &self.damping;
 
+        // Each query is bracketed once per distinct axis (the tables of a file usually share
+        // their α, β and elevator breakpoints); a table on another axis brackets for itself.
+        // The values are bit-identical to evaluating every table on its own.
+        let alpha_axis = self.cx.cols;
+        let ba = alpha_axis.bracket(a);
+        let at_a = |ax: &Axis| if *ax == alpha_axis { ba } else { ax.bracket(a) };
+        let t1 = |t: &Table1| t.eval_at(&at_a(&t.axis));
+        let beta_axis = self.dlda.rows;
+        let bb = beta_axis.bracket(b);
+        let at_b = |ax: &Axis| if *ax == beta_axis { bb } else { ax.bracket(b) };
+        let t2b = |t: &Table2| t.eval_at(&at_b(&t.rows), &at_a(&t.cols));
+        let abs_beta_axis = self.cl.rows;
+        let bab = abs_beta_axis.bracket(b.abs());
+        let at_abs_b = |ax: &Axis| if *ax == abs_beta_axis { bab } else { ax.bracket(b.abs()) };
+        let odd = |t: &Table2| {
+            let v = t.eval_at(&at_abs_b(&t.rows), &at_a(&t.cols));
+            if b < 0.0 {
+                -v
+            } else {
+                v
+            }
+        };
+        let el_axis = self.cx.rows;
+        let be = el_axis.bracket(el);
+        let at_el = |ax: &Axis| if *ax == el_axis { be } else { ax.bracket(el) };
+        let t2e = |t: &Table2| t.eval_at(&at_el(&t.rows), &at_a(&t.cols));
+
         let tvt = 0.5 / input.vt_mps;
         let b2v = span_m * tvt;
         let cq = chord_m * input.q_radps * tvt;
@@ -161,28 +179,25 @@ impl AeroData {
         // Each coefficient is its full build-up plus (s − 1)·part for a group scale s ≠ 1, so
         // that at s = 1 nothing changes in the last bit.
         let (fs, ms, cs) = (scale.force - 1.0, scale.moment - 1.0, scale.control - 1.0);
-        let cx = self.cx.eval(el, a) + cq * d.cxq.eval(a);
+        let (dlda, dldr, dnda, dndr) = (t2b(&self.dlda), t2b(&self.dldr), t2b(&self.dnda), t2b(&self.dndr));
+        let cx = t2e(&self.cx) + cq * t1(&d.cxq);
         let cy_ctrl = self.cy_aileron * dail + self.cy_rudder * drdr;
         let mut cy = self.cy_beta_per_deg * b
             + self.cy_aileron * dail
             + self.cy_rudder * drdr
-            + b2v * (d.cyr.eval(a) * input.r_radps + d.cyp.eval(a) * input.p_radps);
+            + b2v * (t1(&d.cyr) * input.r_radps + t1(&d.cyp) * input.p_radps);
         let cz_ctrl = self.cz_elevator * (el / self.cz_elevator_norm_deg);
-        let mut cz = self.cz0.eval(a) * (1.0 - (b / self.cz_beta_scale_deg).powi(2))
+        let mut cz = t1(&self.cz0) * (1.0 - (b / self.cz_beta_scale_deg).powi(2))
             + self.cz_elevator * (el / self.cz_elevator_norm_deg)
-            + cq * d.czq.eval(a);
-        let cl_ctrl = self.dlda.eval(b, a) * dail + self.dldr.eval(b, a) * drdr;
-        let mut cl = odd(&self.cl, b, a)
-            + self.dlda.eval(b, a) * dail
-            + self.dldr.eval(b, a) * drdr
-            + b2v * (d.clr.eval(a) * input.r_radps + d.clp.eval(a) * input.p_radps);
-        let cm_table = self.cm.eval(el, a);
-        let mut cm_aero = cm_table + cq * d.cmq.eval(a);
-        let cn_ctrl = self.dnda.eval(b, a) * dail + self.dndr.eval(b, a) * drdr;
-        let mut cn_aero = odd(&self.cn, b, a)
-            + self.dnda.eval(b, a) * dail
-            + self.dndr.eval(b, a) * drdr
-            + b2v * (d.cnr.eval(a) * input.r_radps + d.cnp.eval(a) * input.p_radps);
+            + cq * t1(&d.czq);
+        let cl_ctrl = dlda * dail + dldr * drdr;
+        let mut cl =
+            odd(&self.cl) + dlda * dail + dldr * drdr + b2v * (t1(&d.clr) * input.r_radps + t1(&d.clp) * input.p_radps);
+        let cm_table = t2e(&self.cm);
+        let mut cm_aero = cm_table + cq * t1(&d.cmq);
+        let cn_ctrl = dnda * dail + dndr * drdr;
+        let mut cn_aero =
+            odd(&self.cn) + dnda * dail + dndr * drdr + b2v * (t1(&d.cnr) * input.r_radps + t1(&d.cnp) * input.p_radps);
         let mut cx = cx;
         if fs != 0.0 || cs != 0.0 || ms != 0.0 {
             let cm_ctrl = cm_table - self.cm.eval(0.0, a);

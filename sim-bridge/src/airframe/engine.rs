@@ -82,13 +82,22 @@ impl Engine {
 
     /// Thrust (N) at power `power_pct`, altitude `alt_m` and Mach `mach`.
     pub fn thrust_n(&self, power_pct: f64, alt_m: f64, mach: f64) -> f64 {
-        let mil = self.mil_n.eval(alt_m, mach);
+        // The three tables usually share their breakpoints: bracket once (bit-identical).
+        let (rh, rm) = (self.mil_n.rows.bracket(alt_m), self.mil_n.cols.bracket(mach));
+        let eval = |t: &Table2| {
+            if t.rows == self.mil_n.rows && t.cols == self.mil_n.cols {
+                t.eval_at(&rh, &rm)
+            } else {
+                t.eval(alt_m, mach)
+            }
+        };
+        let mil = eval(&self.mil_n);
         let th = self.afterburner_threshold_pct;
         if power_pct < th {
-            let idle = self.idle_n.eval(alt_m, mach);
+            let idle = eval(&self.idle_n);
             idle + (mil - idle) * power_pct / th
         } else {
-            let max = self.max_n.eval(alt_m, mach);
+            let max = eval(&self.max_n);
             mil + (max - mil) * (power_pct - th) / (100.0 - th)
         }
     }

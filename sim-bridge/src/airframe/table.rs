@@ -37,14 +37,18 @@ impl Axis {
     }
 
     /// The book's index rule for the query `x`.
+    #[inline]
     pub fn bracket(&self, x: f64) -> Bracket {
         let s = (x - self.x0) / self.step;
         if self.len == 2 {
             return Bracket { k: 0, l: 1, w: s };
         }
-        // trunc toward zero, then keep k in the interior so that k ± 1 exist.
-        let hi = (self.len - 2) as f64;
-        let k = s.trunc().clamp(1.0, hi);
+        // trunc toward zero, then keep k in the interior so that k ± 1 exist. The saturating
+        // cast truncates toward zero exactly like `f64::trunc` for every finite `s` (and maps
+        // ±∞ to the ends), without the software `trunc` call of the baseline x86-64 target;
+        // the clamp bounds are whole numbers, so `k` is the same value either way.
+        let hi = (self.len - 2) as i64;
+        let k = ((s as i64).clamp(1, hi)) as f64;
         let d = s - k;
         let k = k as usize;
         let l = if d >= 0.0 { k + 1 } else { k - 1 };
@@ -67,8 +71,15 @@ pub struct Table1 {
 
 impl Table1 {
     /// Interpolated (or end-interval extrapolated) value at `x`.
+    #[inline]
     pub fn eval(&self, x: f64) -> f64 {
-        let b = self.axis.bracket(x);
+        self.eval_at(&self.axis.bracket(x))
+    }
+
+    /// The value at a query already bracketed on this table's axis (`self.axis.bracket(x)`,
+    /// or the bracket of an equal axis): bit-identical to [`Table1::eval`] at that `x`.
+    #[inline]
+    pub fn eval_at(&self, b: &Bracket) -> f64 {
         let t = self.values[b.k];
         t + b.w * (self.values[b.l] - t)
     }
@@ -86,15 +97,22 @@ pub struct Table2 {
 }
 
 impl Table2 {
+    #[inline]
     fn get(&self, r: usize, c: usize) -> f64 {
         self.values[r * self.cols.len + c]
     }
 
     /// Bilinear value at (`row`, `col`), the book's way: interpolate along the
     /// rows at both column neighbours, then along the columns.
+    #[inline]
     pub fn eval(&self, row: f64, col: f64) -> f64 {
-        let r = self.rows.bracket(row);
-        let c = self.cols.bracket(col);
+        self.eval_at(&self.rows.bracket(row), &self.cols.bracket(col))
+    }
+
+    /// The value at queries already bracketed on this table's axes: bit-identical to
+    /// [`Table2::eval`] at the same (`row`, `col`).
+    #[inline]
+    pub fn eval_at(&self, r: &Bracket, c: &Bracket) -> f64 {
         let t = self.get(r.k, c.k);
         let u = self.get(r.k, c.l);
         let v = t + r.w * (self.get(r.l, c.k) - t);
