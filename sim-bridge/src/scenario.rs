@@ -473,7 +473,7 @@ impl Scenario {
                 }
             }
         };
-        // the simulator integrates at 1 ms: the frame must be a whole number of ms
+        // frames are whole milliseconds, as `sim-bridge run --rate` and the HIL clock require
         let ms = plant.sample_time_s * 1000.0;
         if (ms - ms.round()).abs() > 1e-9 {
             let at = root.plant.as_ref().and_then(|p| p.sample_time_s.as_ref()).map_or(0, |v| v.span().start);

@@ -4,8 +4,9 @@
 //! 1. sanitises it (a non-finite command is refused and the last one held),
 //! 2. without actuator lag, moves the surfaces toward the position-limited command at the rate limit,
 //! 3. integrates the body, engine and (with lag) actuator states over the frame
-//!    in `substeps` steps of the configured integrator, the disturbance evaluated
-//!    at every stage time, renormalising the attitude quaternion after each step,
+//!    in equal steps of the configured integrator no longer than `substep_s` (by default
+//!    one RK4 step per 5 ms frame), the disturbance evaluated at every stage time,
+//!    renormalising the attitude quaternion after each step,
 //! 4. advances the frame counter (time is `frame · frame_s`, never accumulated),
 //! 5. records the truth [`Observation`] and returns the one `state_delay_s` old.
 
@@ -98,7 +99,15 @@ impl DisturbanceConfig {
 pub struct SimConfig {
     /// Frame length (one command, one observation), s.
     pub frame_s: f64,
-    /// Integration step inside a frame, s (must divide the frame).
+    /// Longest integration step, s: each frame is flown in the fewest equal steps not longer
+    /// than this (`frame_s / substep_s` of them when it divides the frame, as 0.001 does).
+    ///
+    /// Default 0.005 s, one RK4 step per default frame. On a 20 s open-loop flight exciting
+    /// every axis (doublets on all three surfaces and a throttle step, and separately the
+    /// paper's plant with its disturbance) it stays within 0.01° in α, β, φ, θ, 0.01°/s in
+    /// p, q, r and 0.01 m/s in VT of RK4 at 0.1 ms; measured worst errors are below 1e-3 of
+    /// those units (`tests/integrator_accuracy.rs`). The earlier default 0.001 s remains
+    /// selectable (about 5× the cost, errors below 2e-4).
     pub substep_s: f64,
     /// Integrator.
     pub integrator: Integrator,
@@ -145,7 +154,7 @@ impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
             frame_s: 0.005,
-            substep_s: 0.001,
+            substep_s: 0.005,
             integrator: Integrator::Rk4,
             actuators: ActuatorConfig::default(),
             disturbance: DisturbanceConfig::default(),
@@ -173,18 +182,25 @@ pub enum SimConfigError {
 }
 
 impl SimConfig {
-    /// Checks the settings; returns the number of substeps per frame.
+    /// Checks the settings; returns the number of integration steps per frame.
     pub fn validate(&self) -> Result<usize, SimConfigError> {
         let bad = |name, value, reason| Err(SimConfigError::Invalid { name, value, reason });
         if !(self.frame_s.is_finite() && self.frame_s > 0.0 && self.frame_s <= 1.0) {
             return bad("frame_s", self.frame_s, "must be in (0, 1] s");
         }
-        if !(self.substep_s.is_finite() && self.substep_s > 0.0 && self.substep_s <= self.frame_s) {
-            return bad("substep_s", self.substep_s, "must be in (0, frame_s]");
+        if !(self.substep_s.is_finite() && self.substep_s > 0.0) {
+            return bad("substep_s", self.substep_s, "must be finite and > 0 s");
         }
-        let n = (self.frame_s / self.substep_s).round();
-        if (n * self.substep_s - self.frame_s).abs() > 1e-9 * self.frame_s {
-            return bad("substep_s", self.substep_s, "must divide frame_s into a whole number of steps");
+        // the fewest equal steps no longer than substep_s; exactly frame/substep when it divides
+        let ratio = self.frame_s / self.substep_s;
+        let n = if (ratio.round() * self.substep_s - self.frame_s).abs() <= 1e-9 * self.frame_s {
+            ratio.round()
+        } else {
+            ratio.ceil()
+        }
+        .max(1.0);
+        if n > 1e6 {
+            return bad("substep_s", self.substep_s, "more than a million steps per frame");
         }
         if !(self.state_delay_s.is_finite() && (0.0..=1.0).contains(&self.state_delay_s)) {
             return bad("state_delay_s", self.state_delay_s, "must be in [0, 1] s");

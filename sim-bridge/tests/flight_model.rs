@@ -269,7 +269,8 @@ fn non_finite_commands_are_refused_and_the_last_one_held() {
 fn invalid_simulator_settings_are_refused() {
     let t = paper_trim();
     for cfg in [
-        SimConfig { substep_s: 0.0015, ..SimConfig::default() },
+        SimConfig { substep_s: 0.0, ..SimConfig::default() },
+        SimConfig { substep_s: f64::NAN, ..SimConfig::default() },
         SimConfig { frame_s: f64::NAN, ..SimConfig::default() },
         SimConfig { state_delay_s: -1.0, ..SimConfig::default() },
     ] {
@@ -286,4 +287,17 @@ fn the_paper_disturbance_is_sin_pi_t_on_both_channels() {
     assert!((v.x2 - Vector3::new(0.05, 0.01, 0.05)).norm() < 1e-15);
     assert!(d.at(1.0).x1.norm() < 1e-15);
     assert_eq!(DisturbanceConfig::default().at(0.5), ChannelDisturbance::default());
+}
+
+#[test]
+fn every_frame_is_flown_in_the_fewest_equal_steps_no_longer_than_substep_s() {
+    let steps = |frame_s: f64, substep_s: f64| {
+        SimConfig { frame_s, substep_s, ..SimConfig::default() }.validate().expect("valid")
+    };
+    assert_eq!(SimConfig::default().validate().expect("valid"), 1, "one RK4 step per default frame");
+    assert_eq!(steps(0.005, 0.001), 5, "the earlier 1 ms default");
+    assert_eq!(steps(0.001, 0.005), 1, "a frame shorter than the step is one step");
+    assert_eq!(steps(0.007, 0.005), 2, "3.5 ms steps");
+    assert_eq!(steps(0.005, 0.0015), 4, "1.25 ms steps");
+    assert_eq!(steps(1.0, 0.005), 200);
 }
