@@ -4,8 +4,9 @@
 //! 1. sanitises it (a non-finite command is refused and the last one held),
 //! 2. without actuator lag, moves the surfaces toward the position-limited command at the rate limit,
 //! 3. integrates the body, engine and (with lag) actuator states over the frame
-//!    in `substeps` steps of the configured integrator, the disturbance evaluated
-//!    at every stage time, renormalising the attitude quaternion after each step,
+//!    in equal steps of the configured integrator no longer than `substep_s` (by default
+//!    one RK4 step per 5 ms frame), the disturbance evaluated at every stage time,
+//!    renormalising the attitude quaternion after each step,
 //! 4. advances the frame counter (time is `frame · frame_s`, never accumulated),
 //! 5. records the truth [`Observation`] and returns the one `state_delay_s` old.
 
@@ -98,7 +99,15 @@ impl DisturbanceConfig {
 pub struct SimConfig {
     /// Frame length (one command, one observation), s.
     pub frame_s: f64,
-    /// Integration step inside a frame, s (must divide the frame).
+    /// Longest integration step, s: each frame is flown in the fewest equal steps not longer
+    /// than this (`frame_s / substep_s` of them when it divides the frame, as 0.001 does).
+    ///
+    /// Default 0.005 s, one RK4 step per default frame. On a 20 s open-loop flight exciting
+    /// every axis (doublets on all three surfaces and a throttle step, and separately the
+    /// paper's plant with its disturbance) it stays within 0.01° in α, β, φ, θ, 0.01°/s in
+    /// p, q, r and 0.01 m/s in VT of RK4 at 0.1 ms; measured worst errors are below 1e-3 of
+    /// those units (`tests/integrator_accuracy.rs`). The earlier default 0.001 s remains
+    /// selectable (about 5× the cost, errors below 2e-4).
     pub substep_s: f64,
     /// Integrator.
     pub integrator: Integrator,
@@ -145,7 +154,7 @@ impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
             frame_s: 0.005,
-            substep_s: 0.001,
+            substep_s: 0.005,
             integrator: Integrator::Rk4,
             actuators: ActuatorConfig::default(),
             disturbance: DisturbanceConfig::default(),
@@ -173,18 +182,25 @@ pub enum SimConfigError {
 }
 
 impl SimConfig {
-    /// Checks the settings; returns the number of substeps per frame.
+    /// Checks the settings; returns the number of integration steps per frame.
     pub fn validate(&self) -> Result<usize, SimConfigError> {
         let bad = |name, value, reason| Err(SimConfigError::Invalid { name, value, reason });
         if !(self.frame_s.is_finite() && self.frame_s > 0.0 && self.frame_s <= 1.0) {
             return bad("frame_s", self.frame_s, "must be in (0, 1] s");
         }
-        if !(self.substep_s.is_finite() && self.substep_s > 0.0 && self.substep_s <= self.frame_s) {
-            return bad("substep_s", self.substep_s, "must be in (0, frame_s]");
+        if !(self.substep_s.is_finite() && self.substep_s > 0.0) {
+            return bad("substep_s", self.substep_s, "must be finite and > 0 s");
         }
-        let n = (self.frame_s / self.substep_s).round();
-        if (n * self.substep_s - self.frame_s).abs() > 1e-9 * self.frame_s {
-            return bad("substep_s", self.substep_s, "must divide frame_s into a whole number of steps");
+        // the fewest equal steps no longer than substep_s; exactly frame/substep when it divides
+        let ratio = self.frame_s / self.substep_s;
+        let n = if (ratio.round() * self.substep_s - self.frame_s).abs() <= 1e-9 * self.frame_s {
+            ratio.round()
+        } else {
+            ratio.ceil()
+        }
+        .max(1.0);
+        if n > 1e6 {
+            return bad("substep_s", self.substep_s, "more than a million steps per frame");
         }
         if !(self.state_delay_s.is_finite() && (0.0..=1.0).contains(&self.state_delay_s)) {
             return bad("state_delay_s", self.state_delay_s, "must be in [0, 1] s");
@@ -316,6 +332,10 @@ pub struct Simulator {
     rejected_commands: u64,
     history: VecDeque<Observation>,
     noise_rng: rand::rngs::StdRng,
+    /// The derivative [`Simulator::observe`] computed at the end of the last frame, with the
+    /// packed state and time it was computed at: the next frame's first stage is the same
+    /// evaluation (only the command-driven engine and actuator rates are redone).
+    last_derivative: Option<(f64, Packed, Packed)>,
 }
 
 impl Simulator {
@@ -341,10 +361,12 @@ impl Simulator {
             rejected_commands: 0,
             history: VecDeque::with_capacity(delay_frames + 2),
             noise_rng: rand::SeedableRng::seed_from_u64(config.noise.seed),
+            last_derivative: None,
         };
         sim.command = sim.limited(&command);
         sim.surfaces = sim.command.surfaces.to_vector();
-        let obs = sim.observe();
+        let (obs, cached) = sim.observe_with_derivative();
+        sim.last_derivative = Some(cached);
         sim.history.push_back(obs);
         Ok(sim)
     }
@@ -404,14 +426,6 @@ impl Simulator {
             self.command.throttle,
             &d,
         );
-        let mut surf_dot = Vector3::zeros();
-        if let Some(w) = self.config.actuators.lag_bandwidth_radps {
-            let cmd = self.command.surfaces.to_vector();
-            let rl = &self.config.actuators.rate_limit_radps;
-            for i in 0..3 {
-                surf_dot[i] = (w * (cmd[i] - surf[i])).clamp(-rl[i], rl[i]);
-            }
-        }
         let mut out = Packed::zeros();
         out.fixed_rows_mut::<3>(0).copy_from(&dx.pos_ned_dot);
         out.fixed_rows_mut::<3>(3).copy_from(&dx.v_body_dot);
@@ -421,17 +435,52 @@ impl Simulator {
         out[9] = dx.q_dot.k;
         out.fixed_rows_mut::<3>(10).copy_from(&dx.omega_b_dot);
         out[13] = dx.power_dot;
-        out.fixed_rows_mut::<3>(14).copy_from(&surf_dot);
+        self.set_actuator_rates(x, &mut out);
         (out, dx)
+    }
+
+    /// The actuator rates at `x` for the command in force, into `out[14..17]`.
+    fn set_actuator_rates(&self, x: &Packed, out: &mut Packed) {
+        let mut surf_dot = Vector3::zeros();
+        if let Some(w) = self.config.actuators.lag_bandwidth_radps {
+            let cmd = self.command.surfaces.to_vector();
+            let rl = &self.config.actuators.rate_limit_radps;
+            for i in 0..3 {
+                surf_dot[i] = (w * (cmd[i] - x[14 + i])).clamp(-rl[i], rl[i]);
+            }
+        }
+        out.fixed_rows_mut::<3>(14).copy_from(&surf_dot);
+    }
+
+    /// The derivative at the start of a frame: the one the last [`Simulator::observe`] computed
+    /// when the state and time are still those (always, unless the surfaces moved without lag
+    /// or the state was replaced), with the engine and actuator rates of the new command;
+    /// else a fresh evaluation. Bit-identical either way.
+    fn first_stage(&self, t: f64, x: &Packed) -> Packed {
+        match &self.last_derivative {
+            Some((t_c, x_c, dx_c)) if *t_c == t && x_c == x => {
+                let mut out = *dx_c;
+                let e = &self.airframe.engine;
+                out[13] = e.power_rate(x[13], e.gearing_pct(self.command.throttle));
+                self.set_actuator_rates(x, &mut out);
+                out
+            }
+            _ => self.derivative(t, x).0,
+        }
     }
 
     /// The truth now (not delayed).
     pub fn observe(&self) -> Observation {
+        self.observe_with_derivative().0
+    }
+
+    /// [`Simulator::observe`], and the packed derivative it evaluated, with its time and state.
+    fn observe_with_derivative(&self) -> (Observation, (f64, Packed, Packed)) {
         let t = self.time_s();
         let x = pack(&self.body, &self.surfaces);
-        let (_, dx) = self.derivative(t, &x);
-        let (book_dot, mu_dot) = BookState::rates(&self.body, &dx);
-        let air = self.body.air_state();
+        let (out, dx) = self.derivative(t, &x);
+        let (air, psi) = self.body.air_state_and_psi();
+        let (book_dot, mu_dot) = BookState::rates_at(&self.body, &air, &dx);
         let surfaces = Surfaces::from_vector(&self.surfaces);
         let loads = dx
             .loads
@@ -443,12 +492,12 @@ impl Simulator {
         if self.config.physics.thrust {
             force[0] += loads.thrust_n;
         }
-        Observation {
+        let obs = Observation {
             t_s: t,
             frame: self.frame,
             body: self.body,
             air,
-            book: BookState::from_body(&self.body),
+            book: BookState::from_air(&self.body, &air, psi),
             wind: WindAxes::new(&air, &loads),
             surfaces,
             throttle: self.command.throttle,
@@ -456,7 +505,8 @@ impl Simulator {
             x2_dot: dx.omega_b_dot,
             disturbance: self.config.disturbance.at(t),
             specific_force_b_mps2: force / self.airframe.mass.mass_kg,
-        }
+        };
+        (obs, (t, x, out))
     }
 
     /// Flies one frame with `command` and returns the observation `state_delay_s` old
@@ -480,10 +530,10 @@ impl Simulator {
         let mut x = pack(&self.body, &self.surfaces);
         for k in 0..self.substeps {
             let t = t0 + k as f64 * h;
+            let k1 = if k == 0 { self.first_stage(t, &x) } else { self.derivative(t, &x).0 };
             x = match self.config.integrator {
-                Integrator::Euler => x + self.derivative(t, &x).0 * h,
+                Integrator::Euler => x + k1 * h,
                 Integrator::Rk4 => {
-                    let k1 = self.derivative(t, &x).0;
                     let k2 = self.derivative(t + 0.5 * h, &(x + k1 * (0.5 * h))).0;
                     let k3 = self.derivative(t + 0.5 * h, &(x + k2 * (0.5 * h))).0;
                     let k4 = self.derivative(t + h, &(x + k3 * h)).0;
@@ -498,7 +548,8 @@ impl Simulator {
         self.body = body;
         self.surfaces = surfaces;
         self.frame += 1;
-        let obs = self.observe();
+        let (obs, cached) = self.observe_with_derivative();
+        self.last_derivative = Some(cached);
         if self.history.len() > self.delay_frames {
             self.history.pop_front();
         }
@@ -536,5 +587,6 @@ impl Simulator {
     /// Replaces the state (for tests and resets); keeps time and command.
     pub fn set_body(&mut self, body: BodyState) {
         self.body = body;
+        self.last_derivative = None;
     }
 }
