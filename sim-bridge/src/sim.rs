@@ -469,7 +469,17 @@ impl Simulator {
         }
     }
 
-    /// The truth now (not delayed).
+    /// The truth now (not delayed), as the last step (or the construction) recorded it: no
+    /// evaluation, unlike [`Simulator::observe`], and the same value unless the state was
+    /// replaced since ([`Simulator::set_body`]; then it is evaluated).
+    pub fn truth(&self) -> Observation {
+        match (self.last_derivative.is_some(), self.history.back()) {
+            (true, Some(o)) => *o,
+            _ => self.observe(),
+        }
+    }
+
+    /// The truth now (not delayed), evaluated at the current state.
     pub fn observe(&self) -> Observation {
         self.observe_with_derivative().0
     }

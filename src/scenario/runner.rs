@@ -133,7 +133,7 @@ pub fn run(scenario: &Scenario, airframe: &Airframe, opts: &RunOptions) -> Resul
     let mut flown = 0;
     let mut scorer = record::Scorer::for_plant(&scenario.plant);
     for _ in 0..steps {
-        let now = sim.observe();
+        let now = sim.truth();
         let t_usec = sim_time_usec(now.t_s);
         let truth = sim_truth(&now, t_usec, &seen, sim_time_usec(seen.t_s), true);
         if record::diverged(&truth) {

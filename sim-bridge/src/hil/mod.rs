@@ -559,7 +559,7 @@ impl Endpoint<'_> {
             if self.config.frames.is_some_and(|n| self.stats.frames >= n) {
                 return Ok(());
             }
-            let now = sim.observe();
+            let now = sim.truth();
             let t_us = sim_time_usec(now.t_s);
             self.build(&seen, &now);
             self.send().await;
@@ -686,7 +686,7 @@ impl Endpoint<'_> {
                     return Ok(());
                 }
             }
-            let now = sim.observe();
+            let now = sim.truth();
             self.build(&seen, &now);
             self.follow_rename();
             while Instant::now() < d {
