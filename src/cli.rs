@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use crate::campaign::{self, Campaign, CampaignError, CampaignOptions, Shard};
 use crate::control::aircraft::AircraftSettings;
+use crate::control::pid::PidSettings;
 use crate::daemon::gcs::{Gcs, GcsConfig};
 use crate::daemon::{Daemon, GroundStations, LinkConfig, LinkError};
 use crate::link::{probe, signing, EndpointSpec, GcsLink, TlogError, TlogWriter};
@@ -100,6 +101,42 @@ pub enum Cmd {
     /// Campaigns: grids and Monte Carlo draws of scenario runs, on all cores, sharded, merged.
     #[command(subcommand)]
     Campaign(CampaignCmd),
+    /// Tune one controller's parameters on a campaign: coordinate search in log space.
+    ///
+    /// Each round tries every parameter at x f and / f (f = 2, then 2^(1/2), 2^(1/4), ...), clamped to
+    /// its table range, and keeps the better only if the cost drops. Budget: at most
+    /// 1 + 2 x rounds x parameters campaign evaluations. Cost, over the campaign's runs flown by the
+    /// tuned controller only: 100 x departed/runs + mean over alpha, beta, mu of (median + p95 of the
+    /// RMS error against the fixed reference) / (the same at the start); runs that could not start
+    /// count as departed, so the start costs 100 x d0/n + 1. Deterministic. Tune on
+    /// params/campaigns/tuning.toml, never on the campaign you report.
+    Tune {
+        /// Campaign file (params/campaigns/tuning.toml).
+        file: PathBuf,
+        /// Start point: a parameter file (controller parameters and PID_* gains; default: the
+        /// built-in defaults).
+        #[arg(long)]
+        params: Option<PathBuf>,
+        /// Which controller to tune (the other one is not flown).
+        #[arg(long, value_enum, default_value_t = TuneController::Cfbs)]
+        controller: TuneController,
+        /// A parameter to tune, repeatable, in search order (default: cfbs CFBS_K1_A/B/M,
+        /// CFBS_K2_P/Q/R, CFBS_CF_OMEGA; pid PID_ANG_P_A/B/M, PID_RATE_P_P/Q/R, PID_RATE_FF_P/Q/R).
+        #[arg(long = "tune", value_name = "NAME")]
+        tune: Vec<String>,
+        /// Rounds of the search (factor 2^(1/2^(r-1)) in round r).
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
+        /// Worker threads per campaign evaluation (default: every core).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// The tuned parameter file (loads with --params).
+        #[arg(long, default_value = "tuned.toml")]
+        out: PathBuf,
+        /// Print one JSON object (start and final cost, values, evaluations, summaries).
+        #[arg(long)]
+        json: bool,
+    },
     /// Probe a running daemon's ground-station endpoint (udpin) like a ground station: exit 0
     /// when its HEARTBEAT answers (container health checks), 1 otherwise.
     Ping {
@@ -261,6 +298,15 @@ pub enum ParamsCmd {
     },
 }
 
+/// `cfbs tune --controller` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TuneController {
+    /// The controller under test (parameter-table names).
+    Cfbs,
+    /// The PID baseline (PID_* gains).
+    Pid,
+}
+
 /// Ground-station parameter file formats.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ExportFormat {
@@ -348,6 +394,8 @@ pub enum CliError {
     Bench(#[from] crate::bench::BenchError),
     #[error(transparent)]
     Campaign(#[from] CampaignError),
+    #[error(transparent)]
+    Tune(#[from] crate::campaign::tune::TuneError),
     #[error("{0}")]
     Usage(String),
     /// `cfbs ping` got no (or not the wanted) answer.
@@ -356,14 +404,19 @@ pub enum CliError {
 }
 
 fn settings_from(params: &Option<PathBuf>, set: &[String]) -> Result<AircraftSettings, ParamError> {
-    let mut s = match params {
-        Some(p) => params::load(p)?,
-        None => AircraftSettings::default(),
+    settings_with_pid(params, set).map(|(s, _)| s)
+}
+
+/// The controller's settings and the PID gains of `--params` and `--set`.
+fn settings_with_pid(params: &Option<PathBuf>, set: &[String]) -> Result<(AircraftSettings, PidSettings), ParamError> {
+    let (mut s, mut pid) = match params {
+        Some(p) => params::load_with_pid(p)?,
+        None => (AircraftSettings::default(), PidSettings::default()),
     };
     for a in set {
-        params::assign(&mut s, a)?;
+        params::assign_with_pid(&mut s, &mut pid, a)?;
     }
-    Ok(s)
+    Ok((s, pid))
 }
 
 fn metrics_json(m: &Metrics) -> serde_json::Value {
@@ -421,9 +474,9 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
         }
         Cmd::Scenario(ScenarioCmd::Run { file, params, json, out: dir, set, baseline }) => {
             let scenario = Scenario::load(&file)?;
-            let settings = settings_from(&params, &set)?;
+            let (settings, pid) = settings_with_pid(&params, &set)?;
             let airframe = sim_bridge::airframe::Airframe::f16();
-            let opts = RunOptions { settings, pid: Default::default(), baseline: Baseline::None };
+            let opts = RunOptions { settings, pid, baseline: Baseline::None };
             let main = runner::run(&scenario, &airframe, &opts)?;
             let mut baselines = Vec::new();
             for b in baseline.list() {
@@ -546,7 +599,7 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
         }
         Cmd::Campaign(CampaignCmd::Run { file, params, set, jobs, shard, shard_count, out: dir, json, resume }) => {
             let c = Campaign::load(&file).map_err(CampaignError::from)?;
-            let settings = settings_from(&params, &set)?;
+            let (settings, pid) = settings_with_pid(&params, &set)?;
             let explicit = shard.as_deref().map(Shard::parse).transpose()?;
             let shard = Shard::resolve(explicit, shard_count, |k| std::env::var(k).ok())?;
             let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -559,15 +612,7 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
                 let stamp = stamp.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
                 PathBuf::from("runs").join(format!("campaign-{}-{stamp}", c.name))
             });
-            let opts = CampaignOptions {
-                settings,
-                pid: Default::default(),
-                jobs,
-                shard,
-                out: dir.clone(),
-                resume,
-                progress: !json,
-            };
+            let opts = CampaignOptions { settings, pid, jobs, shard, out: dir.clone(), resume, progress: !json };
             let started = std::time::Instant::now();
             let (summary, written) = campaign::run_campaign(&c, &opts)?;
             if json {
@@ -587,6 +632,9 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
                     writeln!(out, "wrote {}", p.display())?;
                 }
             }
+        }
+        Cmd::Tune { file, params, controller, tune, rounds, jobs, out: path, json } => {
+            cmd_tune(TuneArgs { file, params, controller, tune, rounds, jobs, path, json }, out)?;
         }
         Cmd::Campaign(CampaignCmd::Show { file, run }) => {
             let c = Campaign::load(&file).map_err(CampaignError::from)?;
@@ -626,6 +674,156 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
                 crate::bench::write_text(&report, out)?;
             }
         }
+    }
+    Ok(())
+}
+
+/// What `cfbs tune` was given.
+struct TuneArgs {
+    file: PathBuf,
+    params: Option<PathBuf>,
+    controller: TuneController,
+    tune: Vec<String>,
+    rounds: usize,
+    jobs: Option<usize>,
+    path: PathBuf,
+    json: bool,
+}
+
+/// Refuses an output path whose folder is missing or not writable, before any flight.
+fn check_writable(path: &Path) -> Result<PathBuf, CliError> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if !dir.is_dir() {
+        return Err(CliError::Usage(format!("--out {}: the folder {} does not exist", path.display(), dir.display())));
+    }
+    let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    name.push(".tmp");
+    let tmp = dir.join(name);
+    std::fs::write(&tmp, b"")
+        .and_then(|()| std::fs::remove_file(&tmp))
+        .map_err(|e| CliError::Usage(format!("--out {}: cannot write in {}: {e}", path.display(), dir.display())))?;
+    Ok(tmp)
+}
+
+fn cmd_tune(a: TuneArgs, out: &mut impl Write) -> Result<(), CliError> {
+    use crate::campaign::tune::{self, Controller, Point, TuneOptions};
+    let controller = match a.controller {
+        TuneController::Cfbs => Controller::Cfbs,
+        TuneController::Pid => Controller::Pid,
+    };
+    if a.rounds == 0 {
+        return Err(CliError::Usage("--rounds must be at least 1".into()));
+    }
+    let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if jobs == 0 {
+        return Err(CliError::Usage("--jobs must be at least 1".into()));
+    }
+    let c = Campaign::load(&a.file).map_err(CampaignError::from)?;
+    let (settings, pid) = settings_with_pid(&a.params, &[])?;
+    let start = Point { settings, pid };
+    let tunables = tune::resolve(controller, &a.tune, &start)?;
+    let tmp = check_writable(&a.path)?;
+    let opts = TuneOptions { controller, tunables, rounds: a.rounds, jobs };
+    eprintln!(
+        "cfbs tune: {} on `{}` ({} runs), {} parameters, {} rounds, budget {} evaluations, {jobs} threads",
+        controller.label(),
+        c.name,
+        c.runs(),
+        opts.tunables.len(),
+        opts.rounds,
+        1 + 2 * opts.rounds * opts.tunables.len()
+    );
+    let started = std::time::Instant::now();
+    let mut on_step = |s: &tune::Step| {
+        let at = if s.param.is_empty() { "start".to_string() } else { format!("{} = {}", s.param, s.value) };
+        eprintln!(
+            "eval {:>3} round {} {at:<32} cost {:.6} ({} departed) best {:.6} [{:.1} s]",
+            s.evaluation,
+            s.round,
+            s.cost,
+            s.departed,
+            s.best,
+            started.elapsed().as_secs_f64()
+        );
+    };
+    let r = tune::tune(&c, start, &opts, &mut on_step)?;
+    let wall = started.elapsed().as_secs_f64();
+    let text = tune::render(&c, &opts, &r);
+    std::fs::write(&tmp, text.as_bytes())
+        .map_err(|e| CliError::Usage(format!("--out {}: cannot write {}: {e}", a.path.display(), tmp.display())))?;
+    // never leave a file that would not load back, or loads to other values
+    match params::load_with_pid(&tmp) {
+        Ok((s, p)) if s == r.best.settings && p == r.best.pid => {}
+        other => {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(CliError::Usage(format!(
+                "--out {}: the tuned file does not load back to the chosen values ({:?}); not written",
+                a.path.display(),
+                other.err()
+            )));
+        }
+    }
+    std::fs::rename(&tmp, &a.path).map_err(|e| CliError::Usage(format!("--out {}: {e}", a.path.display())))?;
+    eprintln!(
+        "cfbs tune: {} evaluations (budget {}, {} at a bound not flown) in {wall:.1} s ({:.2} s each); cost {:.6} -> {:.6}",
+        r.evaluations,
+        r.budget,
+        r.skipped,
+        wall / r.evaluations as f64,
+        r.start_cost,
+        r.best_cost
+    );
+    if a.json {
+        let summary = |e: &tune::Evaluation| {
+            let ch = |s: Option<crate::campaign::summary::Stats>| {
+                s.map(|s| serde_json::json!({"median": s.median, "p95": s.p95}))
+            };
+            let rr = &e.summary.rms_ref_deg;
+            serde_json::json!({
+                "runs": e.runs, "departed": e.departed, "diverged": e.summary.diverged, "errors": e.summary.errors,
+                "rms_ref_deg": {"alpha": ch(rr.alpha), "beta": ch(rr.beta), "mu": ch(rr.mu)},
+            })
+        };
+        let values: serde_json::Map<String, serde_json::Value> = r
+            .changes
+            .iter()
+            .map(|ch| (ch.name.to_string(), serde_json::json!({"start": ch.start, "final": ch.last})))
+            .collect();
+        let obj = serde_json::json!({
+            "campaign": c.name,
+            "controller": controller.label(),
+            "cost_formula": tune::COST_FORMULA,
+            "start_cost": r.start_cost,
+            "final_cost": r.best_cost,
+            "values": values,
+            "evaluations": r.evaluations,
+            "budget": r.budget,
+            "rounds": opts.rounds,
+            "start": summary(&r.start_eval),
+            "final": summary(&r.best_eval),
+            "out": a.path.display().to_string(),
+        });
+        writeln!(out, "{}", serde_json::to_string(&obj)?)?;
+    } else {
+        writeln!(
+            out,
+            "tuned {} on `{}`: cost {:.6} ({} of {} departed) -> {:.6} ({} departed), {} evaluations",
+            controller.label(),
+            c.name,
+            r.start_cost,
+            r.start_eval.departed,
+            r.start_eval.runs,
+            r.best_cost,
+            r.best_eval.departed,
+            r.evaluations
+        )?;
+        for ch in &r.changes {
+            writeln!(out, "  {:<16} {} -> {}", ch.name, ch.start, ch.last)?;
+        }
+        writeln!(out, "wrote {}", a.path.display())?;
     }
     Ok(())
 }

@@ -7,7 +7,9 @@
 //!   `runs.jsonl` sorted and writes `summary.json`, `summary.md` and the plots;
 //! - [`merge`]: joins shard folders into the same outputs a single process writes (byte-identical),
 //!   refusing overlaps, missing runs and mixed campaigns;
-//! - [`summary`]: records and statistics; [`plots`]: the distribution plots.
+//! - [`summary`]: records and statistics; [`plots`]: the distribution plots;
+//! - [`tune`]: `cfbs tune`, a coordinate search over one controller's parameters scored on a
+//!   campaign (in memory, no output folder per candidate).
 //!
 //! Every output folder holds `campaign.json` (name, fingerprint of the campaign, its scenarios and
 //! the controller settings, run count, shard), so a resume or a merge can tell whether it is
@@ -16,6 +18,7 @@
 pub mod file;
 pub mod plots;
 pub mod summary;
+pub mod tune;
 
 use std::collections::BTreeSet;
 use std::fs;

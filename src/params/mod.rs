@@ -16,11 +16,13 @@ use toml::Spanned;
 
 pub mod gcs_files;
 pub mod persist;
+pub mod pid;
 
 pub use gcs_files::{export_parm, export_qgc, import};
 pub use persist::persist;
 
 use crate::control::aircraft::{AircraftSettings, NnInput};
+use crate::control::pid::PidSettings;
 use crate::control::{PrefilterKind, UpdateLaw};
 
 /// How a parameter takes effect.
@@ -538,7 +540,11 @@ fn suggestion(name: &str) -> String {
     if find(&upper).is_some() {
         return format!(" (names are upper case: {upper})");
     }
-    let close = table().iter().map(|d| (strsim(&upper, d.name), d.name)).min_by_key(|(d, _)| *d);
+    if pid::find(&upper).is_some() {
+        return format!(" (names are upper case: {upper})");
+    }
+    let names = table().iter().map(|d| d.name).chain(pid::table().iter().map(|d| d.name));
+    let close = names.map(|n| (strsim(&upper, n), n)).min_by_key(|(d, _)| *d);
     match close {
         Some((d, n)) if d <= 3 => format!(" (did you mean {n}?)"),
         _ => String::new(),
@@ -560,8 +566,20 @@ fn strsim(a: &str, b: &str) -> usize {
     prev[b.len()]
 }
 
-/// Applies parameter-file text on top of `base`; `origin` names it in errors.
+/// Applies parameter-file text on top of `base`; `origin` names it in errors. The file may
+/// also hold PID gains ([`pid::table`]): checked, not applied here (see [`parse_onto_with_pid`]).
 pub fn parse_onto(text: &str, origin: &str, base: &AircraftSettings) -> Result<AircraftSettings, ParamError> {
+    parse_onto_with_pid(text, origin, base, &PidSettings::default()).map(|(s, _)| s)
+}
+
+/// Applies parameter-file text on top of `base` (controller table names) and `base_pid` (PID
+/// gains, `PID_*`); `origin` names it in errors.
+pub fn parse_onto_with_pid(
+    text: &str,
+    origin: &str,
+    base: &AircraftSettings,
+    base_pid: &PidSettings,
+) -> Result<(AircraftSettings, PidSettings), ParamError> {
     let line_of = |off: usize| text.as_bytes()[..off.min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1;
     let entries: std::collections::BTreeMap<Spanned<String>, Spanned<toml::Value>> =
         toml::from_str(text).map_err(|e| ParamError::Invalid {
@@ -570,22 +588,31 @@ pub fn parse_onto(text: &str, origin: &str, base: &AircraftSettings) -> Result<A
             reason: e.message().to_string(),
         })?;
     let mut s = *base;
+    let mut p = *base_pid;
     let invalid = |off: usize, reason: String| ParamError::Invalid { path: origin.into(), line: line_of(off), reason };
     for (k, v) in &entries {
         let name = k.get_ref().as_str();
-        let Some((_, def)) = find(name) else {
+        let def = find(name);
+        let pid_def = pid::find(name);
+        if def.is_none() && pid_def.is_none() {
             return Err(invalid(k.span().start, format!("unknown parameter {name}{}", suggestion(name))));
-        };
+        }
         let value = match v.get_ref() {
             toml::Value::Float(f) => *f,
             toml::Value::Integer(i) => *i as f64,
-            toml::Value::Boolean(b) => f64::from(u8::from(*b)),
+            toml::Value::Boolean(b) if def.is_some() => f64::from(u8::from(*b)),
             other => return Err(invalid(v.span().start, format!("{name} takes a number, got a {}", other.type_str()))),
         };
-        def.set(&mut s, value).map_err(|r| invalid(v.span().start, r))?;
+        match (def, pid_def) {
+            (Some((_, d)), _) => d.set(&mut s, value),
+            (None, Some(d)) => d.set(&mut p, value),
+            (None, None) => unreachable!("refused above"),
+        }
+        .map_err(|r| invalid(v.span().start, r))?;
     }
     check_consistent(&s).map_err(|reason| ParamError::Inconsistent { path: origin.into(), reason })?;
-    Ok(s)
+    p.sharing(&s).validate().map_err(|e| ParamError::Inconsistent { path: origin.into(), reason: e.to_string() })?;
+    Ok((s, p))
 }
 
 /// Settings the controller would refuse as a whole (each value in range, together not).
@@ -606,9 +633,25 @@ pub fn check_consistent_with(s: &AircraftSettings, airframe: &sim_bridge::airfra
 
 /// Reads a parameter file on top of the defaults.
 pub fn load(path: &Path) -> Result<AircraftSettings, ParamError> {
+    load_with_pid(path).map(|(s, _)| s)
+}
+
+/// Reads a parameter file on top of the defaults: the controller's settings and the PID gains.
+pub fn load_with_pid(path: &Path) -> Result<(AircraftSettings, PidSettings), ParamError> {
     let shown = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| ParamError::Io { path: shown.clone(), source })?;
-    parse_onto(&text, &shown, &AircraftSettings::default())
+    parse_onto_with_pid(&text, &shown, &AircraftSettings::default(), &PidSettings::default())
+}
+
+/// Applies `NAME=VALUE` to `s`, or to `pid` for a PID gain (`PID_*`).
+pub fn assign_with_pid(s: &mut AircraftSettings, pid: &mut PidSettings, assignment: &str) -> Result<(), ParamError> {
+    let name = assignment.split_once('=').map_or("", |(n, _)| n.trim());
+    let Some(def) = self::pid::find(name) else {
+        return assign(s, assignment);
+    };
+    let value = assignment.split_once('=').map_or("", |(_, v)| v.trim());
+    let v: f64 = value.parse().map_err(|_| ParamError::Assignment(format!("{name}: {value:?} is not a number")))?;
+    def.set(pid, v).map_err(ParamError::Assignment)
 }
 
 /// Applies `NAME=VALUE` (table units) to `s`.
@@ -645,6 +688,13 @@ pub fn render(s: &AircraftSettings, title: &str) -> String {
         let unit = if d.unit.is_empty() { String::new() } else { format!("{}: ", d.unit) };
         out.push_str(&format!("{:<16} = {:<12} # {unit}{} [{}..{}]\n", d.name, shown, d.doc, d.min, d.max));
     }
+    out
+}
+
+/// [`render`] followed by the PID gains ([`pid::render`]): a file that carries both controllers.
+pub fn render_with_pid(s: &AircraftSettings, p: &PidSettings, title: &str) -> String {
+    let mut out = render(s, title);
+    out.push_str(&pid::render(p));
     out
 }
 
