@@ -101,8 +101,9 @@ impl PidSettings {
         self
     }
 
-    /// The untuned seed of the search in `examples/tune_pid.rs` (rate P from the surface
-    /// effectiveness at the 238.9 m/s, 3048 m trim: about 75, 18 and 6.4 rad/s² per rad).
+    /// The untuned seed of the search that found [`PidSettings::default`] (the former
+    /// `examples/tune_pid.rs`, `docs/pid-tuning.md`; rate P from the surface effectiveness at
+    /// the 238.9 m/s, 3048 m trim: about 75, 18 and 6.4 rad/s² per rad).
     pub fn seed() -> Self {
         PidSettings {
             angle_p: [5.0, 3.0, 3.0],
@@ -115,7 +116,7 @@ impl PidSettings {
 }
 
 impl Default for PidSettings {
-    /// The gains found by `cargo run --release --example tune_pid` (cost 0.3345: the mean
+    /// The gains found by the former `examples/tune_pid.rs` (cost 0.3345: the mean
     /// of J over the nominal, 20 ms-delay and rate-gain ×2 flights of its tuning manoeuvre;
     /// nominal J 0.3259, nominal RMS errors [α, β, μ] = [0.081, 0.079, 0.76]°; see
     /// `docs/pid-tuning.md`). The rate integrators tuned to zero on that exact,
