@@ -207,3 +207,31 @@ fn refusals_exit_non_zero_and_write_nothing() {
         std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o755)).expect("chmod back");
     }
 }
+
+#[test]
+fn parameter_files_carry_pid_gains_checked_like_the_table() {
+    use cfbs::control::aircraft::AircraftSettings;
+    use cfbs::control::pid::PidSettings;
+    use cfbs::params;
+    let (a, p) = (AircraftSettings::default(), PidSettings::default());
+    let (s, pid) =
+        params::parse_onto_with_pid("CFBS_K2_Q = 9.0\nPID_RATE_P_Q = 0.3\n", "p.toml", &a, &p).expect("valid");
+    assert_eq!((s.k2[1], pid.rate_p[1]), (9.0, 0.3));
+    for (text, want) in [
+        ("\nPID_RATE_P_Q = -1.0\n", "p.toml:2: PID_RATE_P_Q = -1 is outside its range"),
+        ("PID_RATE_P_Q = true\n", "takes a number"),
+        ("PID_RATE_P_X = 0.2\n", "did you mean PID_RATE_P_"),
+    ] {
+        let e = params::parse_onto_with_pid(text, "p.toml", &a, &p).expect_err(text).to_string();
+        assert!(e.contains(want), "{text}: {e}");
+    }
+    // the controller-only reader accepts the same file (the daemon flies the CFBS)
+    assert_eq!(params::parse_onto("PID_RATE_P_Q = 0.3\n", "p.toml", &a).expect("accepted"), a);
+    let (mut s, mut pid) = (a, p);
+    params::assign_with_pid(&mut s, &mut pid, "PID_ANG_P_A=12").expect("--set a PID gain");
+    assert_eq!(pid.angle_p[0], 12.0);
+    assert!(params::assign_with_pid(&mut s, &mut pid, "PID_ANG_P_A=x").is_err());
+    // a complete file with both tables reads back exactly
+    let text = params::render_with_pid(&s, &pid, "t");
+    assert_eq!(params::parse_onto_with_pid(&text, "r.toml", &a, &p).expect("round trip"), (s, pid));
+}
