@@ -67,12 +67,12 @@ fn files_in(dir: &Path) -> Vec<String> {
 }
 
 #[test]
-fn cfbs_tune_writes_a_file_that_loads_costs_no_more_than_the_start_and_repeats_byte_for_byte() {
+fn cfbs_tune_writes_a_file_that_loads_costs_no_more_than_the_start_and_repeats_byte_for_byte_whatever_jobs() {
     let (dir, _) = setup();
-    let args = |out: &'static str| {
-        ["tune", "tiny.toml", "--rounds", "1", "--tune", "CFBS_K2_Q", "--jobs", "2", "--out", out, "--json"]
+    let args = |out: &'static str, jobs: &'static str| {
+        ["tune", "tiny.toml", "--rounds", "1", "--tune", "CFBS_K2_Q", "--jobs", jobs, "--out", out, "--json"]
     };
-    let (code, out, err) = cfbs(dir.path(), &args("a.toml"));
+    let (code, out, err) = cfbs(dir.path(), &args("a.toml", "2"));
     assert_eq!(code, 0, "{err}");
     let v = json(&out);
     let (start, last) = (v["start_cost"].as_f64().expect("start"), v["final_cost"].as_f64().expect("final"));
@@ -98,11 +98,14 @@ fn cfbs_tune_writes_a_file_that_loads_costs_no_more_than_the_start_and_repeats_b
         assert!(text.contains(want), "header lacks {want:?}:\n{text}");
     }
 
-    // the same inputs: the same bytes
-    let (code, out2, err) = cfbs(dir.path(), &args("b.toml"));
+    // the same inputs: the same bytes, whatever --jobs
+    let (code, out2, err) = cfbs(dir.path(), &args("b.toml", "1"));
     assert_eq!(code, 0, "{err}");
     let b = std::fs::read_to_string(dir.path().join("b.toml")).expect("read");
     assert_eq!(text, b, "two runs of the same command differ");
+    let (code, _, err) = cfbs(dir.path(), &args("b2.toml", "2"));
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(text, std::fs::read_to_string(dir.path().join("b2.toml")).expect("read"), "--jobs 2 twice differ");
     let mut v2 = json(&out2);
     v2["out"] = v["out"].clone();
     assert_eq!(v, v2);
