@@ -103,13 +103,13 @@ pub enum Cmd {
     Campaign(CampaignCmd),
     /// Tune one controller's parameters on a campaign: coordinate search in log space.
     ///
-    /// Each round tries every parameter at x f and / f (f = 2, then 2^(1/2), 2^(1/4), ...), clamped to
-    /// its table range, and keeps the better only if the cost drops. Budget: at most
-    /// 1 + 2 x rounds x parameters campaign evaluations. Cost, over the campaign's runs flown by the
-    /// tuned controller only: 100 x departed/runs + mean over alpha, beta, mu of (median + p95 of the
-    /// RMS error against the fixed reference) / (the same at the start); runs that could not start
-    /// count as departed, so the start costs 100 x d0/n + 1. Deterministic. Tune on
-    /// params/campaigns/tuning.toml, never on the campaign you report.
+    /// Each round tries every parameter at x f and / f (f = 2, then 2^(1/2), 2^(1/4), ...), clamped
+    /// to its table range, and keeps the better only if the cost drops. Budget: at most
+    /// 1 + 2 x rounds x parameters campaign evaluations, or --budget N. Cost, over the campaign's
+    /// runs flown by the tuned controller only: 100 x departed/runs + mean over alpha, beta, mu of
+    /// (median + p95 of the RMS error against the fixed reference) / (the same at the start); runs
+    /// that could not start count as departed, so the start costs 100 x d0/n + 1. Deterministic.
+    /// Tune on params/campaigns/tuning.toml, never on the campaign you report.
     Tune {
         /// Campaign file (params/campaigns/tuning.toml).
         file: PathBuf,
@@ -130,6 +130,10 @@ pub enum Cmd {
         /// Worker threads per campaign evaluation (default: every core).
         #[arg(long)]
         jobs: Option<usize>,
+        /// At most N campaign evaluations, the start included (default: 1 + 2 x rounds x
+        /// parameters); the search stops when they are spent. Give both controllers the same N.
+        #[arg(long, value_name = "N")]
+        budget: Option<usize>,
         /// The tuned parameter file (loads with --params).
         #[arg(long, default_value = "tuned.toml")]
         out: PathBuf,
@@ -633,8 +637,8 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
                 }
             }
         }
-        Cmd::Tune { file, params, controller, tune, rounds, jobs, out: path, json } => {
-            cmd_tune(TuneArgs { file, params, controller, tune, rounds, jobs, path, json }, out)?;
+        Cmd::Tune { file, params, controller, tune, rounds, jobs, budget, out: path, json } => {
+            cmd_tune(TuneArgs { file, params, controller, tune, rounds, jobs, budget, path, json }, out)?;
         }
         Cmd::Campaign(CampaignCmd::Show { file, run }) => {
             let c = Campaign::load(&file).map_err(CampaignError::from)?;
@@ -686,6 +690,7 @@ struct TuneArgs {
     tune: Vec<String>,
     rounds: usize,
     jobs: Option<usize>,
+    budget: Option<usize>,
     path: PathBuf,
     json: bool,
 }
@@ -721,12 +726,15 @@ fn cmd_tune(a: TuneArgs, out: &mut impl Write) -> Result<(), CliError> {
     if jobs == 0 {
         return Err(CliError::Usage("--jobs must be at least 1".into()));
     }
+    if a.budget == Some(0) {
+        return Err(CliError::Usage("--budget must be at least 1 (the start)".into()));
+    }
     let c = Campaign::load(&a.file).map_err(CampaignError::from)?;
     let (settings, pid) = settings_with_pid(&a.params, &[])?;
     let start = Point { settings, pid };
     let tunables = tune::resolve(controller, &a.tune, &start)?;
     let tmp = check_writable(&a.path)?;
-    let opts = TuneOptions { controller, tunables, rounds: a.rounds, jobs };
+    let opts = TuneOptions { controller, tunables, rounds: a.rounds, jobs, budget: a.budget };
     eprintln!(
         "cfbs tune: {} on `{}` ({} runs), {} parameters, {} rounds, budget {} evaluations, {jobs} threads",
         controller.label(),
@@ -734,7 +742,7 @@ fn cmd_tune(a: TuneArgs, out: &mut impl Write) -> Result<(), CliError> {
         c.runs(),
         opts.tunables.len(),
         opts.rounds,
-        1 + 2 * opts.rounds * opts.tunables.len()
+        opts.budget()
     );
     let started = std::time::Instant::now();
     let mut on_step = |s: &tune::Step| {

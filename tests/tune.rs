@@ -148,6 +148,27 @@ fn pid_tune_moves_one_gain_and_the_campaign_flies_the_tuned_pid() {
     let (code, _, err) = cfbs(dir.path(), &["params", "check", "tuned.toml"]);
     assert_eq!(code, 0, "{err}");
 
+    // --budget caps the evaluations: the start and one candidate
+    let (code, out, err) = cfbs(
+        dir.path(),
+        &[
+            "tune",
+            "tiny.toml",
+            "--controller",
+            "pid",
+            "--tune",
+            "PID_RATE_P_Q",
+            "--budget",
+            "2",
+            "--out",
+            "b.toml",
+            "--json",
+        ],
+    );
+    assert_eq!(code, 0, "{err}");
+    let b = json(&out);
+    assert_eq!((b["evaluations"].as_u64(), b["budget"].as_u64()), (Some(2), Some(2)), "{out}");
+
     // campaign run --params carries the PID gains: the pid figures move, the cfbs ones do not
     let run = |params: Option<&str>, out: &str| {
         let mut args = vec!["campaign", "run", "tiny.toml", "--jobs", "1", "--json", "--out", out];
@@ -176,6 +197,7 @@ fn refusals_exit_non_zero_and_write_nothing() {
         (&["--tune", "CFBS_NN_INPUT"], "not a numeric parameter"),
         (&["--controller", "pid", "--tune", "PID_RATE_I_Q"], "cannot leave 0"),
         (&["--rounds", "0"], "--rounds"),
+        (&["--budget", "0"], "--budget"),
         (&["--out", "missing/t.toml"], "missing"),
         (&["--out", "short.toml/t.toml"], "short.toml"),
     ];

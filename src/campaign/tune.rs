@@ -15,7 +15,8 @@
 //! tried at ×f and ÷f, f = 2^(1/2^(r−1)) (2, √2, 2^¼, …), each candidate clamped to the
 //! parameter's table range; the better of the two is kept only if it lowers the cost. A candidate
 //! that the clamp leaves at the current value is not flown. So the budget is at most
-//! 1 + 2 · rounds · parameters campaign evaluations, fixed before the search starts. Every
+//! 1 + 2 · rounds · parameters campaign evaluations, fixed before the search starts; `--budget N`
+//! lowers it (the search stops when it is spent), so both controllers can get the same number. Every
 //! evaluation flies the whole campaign (deterministic), so the same inputs give the same result.
 //! Log-space steps cannot leave 0: a parameter must start above 0, and flags and choices are not
 //! tunable.
@@ -289,6 +290,17 @@ pub struct TuneOptions {
     pub rounds: usize,
     /// Worker threads per evaluation.
     pub jobs: usize,
+    /// At most this many campaign evaluations, the start included (`None`: 1 + 2 · rounds ·
+    /// parameters). The same number for both controllers gives them the same budget.
+    pub budget: Option<usize>,
+}
+
+impl TuneOptions {
+    /// The evaluation budget: [`TuneOptions::budget`], at most 1 + 2 · rounds · parameters.
+    pub fn budget(&self) -> usize {
+        let full = 1 + 2 * self.rounds * self.tunables.len();
+        self.budget.map_or(full, |b| b.min(full))
+    }
 }
 
 /// One evaluation of the search, as it happens.
@@ -338,7 +350,7 @@ pub struct TuneResult {
     pub best_cost: f64,
     /// Campaign evaluations flown (the start included).
     pub evaluations: usize,
-    /// The budget fixed before the search: 1 + 2 · rounds · parameters.
+    /// The budget fixed before the search: `--budget`, at most 1 + 2 · rounds · parameters.
     pub budget: usize,
     /// Candidates the range clamp left at the current value (not flown).
     pub skipped: usize,
@@ -359,6 +371,10 @@ pub fn tune(
     if opts.tunables.is_empty() {
         return Err(TuneError::Refused("nothing to tune".into()));
     }
+    if opts.budget == Some(0) {
+        return Err(TuneError::Refused("--budget must be at least 1 (the start)".into()));
+    }
+    let budget = opts.budget();
     let specs: Vec<RunSpec> = (0..c.runs()).filter_map(|k| c.run(k)).collect();
     if specs.is_empty() {
         return Err(TuneError::Refused(format!("{}: the campaign has no runs", c.path)));
@@ -389,7 +405,7 @@ pub fn tune(
     });
     let (mut best, mut best_eval, mut best_cost) = (start, start_eval.clone(), start_cost);
     let mut skipped = 0;
-    for round in 1..=opts.rounds {
+    'search: for round in 1..=opts.rounds {
         let f = factor(round);
         for t in &opts.tunables {
             let x = t.get(&best);
@@ -399,6 +415,12 @@ pub fn tune(
                 if v == x {
                     skipped += 1;
                     continue;
+                }
+                if evaluations >= budget {
+                    if let Some((p, e, cost)) = winner {
+                        (best, best_eval, best_cost) = (p, e, cost);
+                    }
+                    break 'search;
                 }
                 let cand = t.with(&best, v).map_err(TuneError::Refused)?;
                 let e = eval(&cand);
@@ -426,18 +448,7 @@ pub fn tune(
     }
     let changes =
         opts.tunables.iter().map(|t| Change { name: t.name(), start: t.get(&start), last: t.get(&best) }).collect();
-    Ok(TuneResult {
-        start,
-        best,
-        start_eval,
-        best_eval,
-        start_cost,
-        best_cost,
-        evaluations,
-        budget: 1 + 2 * opts.rounds * opts.tunables.len(),
-        skipped,
-        changes,
-    })
+    Ok(TuneResult { start, best, start_eval, best_eval, start_cost, best_cost, evaluations, budget, skipped, changes })
 }
 
 /// The parameter file of the result: a header (campaign, fingerprint, cost, start and final
@@ -462,8 +473,8 @@ pub fn render(c: &Campaign, opts: &TuneOptions, r: &TuneResult) -> String {
     );
     let _ = writeln!(
         title,
-        "{} rounds (factors 2, 2^(1/2), 2^(1/4), ...), {} campaign evaluations (budget {} = 1 + 2 x rounds x {} \
-         parameters; {} candidates at a range bound not flown)",
+        "{} rounds (factors 2, 2^(1/2), 2^(1/4), ...), {} campaign evaluations (budget {}, at most 1 + 2 x rounds x \
+         {} parameters; {} candidates at a range bound not flown)",
         opts.rounds,
         r.evaluations,
         r.budget,
