@@ -7,7 +7,8 @@
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
-use crate::airframe::{wind, AirState, Airframe, Loads, Surfaces};
+use crate::airframe::wind::{self, Trig};
+use crate::airframe::{AirState, Airframe, Loads, SharedAxes, Surfaces};
 
 /// The rigid-body and engine state of the aircraft.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -143,13 +144,28 @@ pub fn derivative(
     throttle: f64,
     d: &ChannelDisturbance,
 ) -> BodyDerivative {
+    derivative_with(airframe, SharedAxes::default(), physics, xcg_chord, x, surfaces, throttle, d)
+}
+
+/// [`derivative`], bit for bit; `axes` must be `airframe.shared_axes()` (or the default).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn derivative_with(
+    airframe: &Airframe,
+    axes: SharedAxes,
+    physics: &Physics,
+    xcg_chord: f64,
+    x: &BodyState,
+    surfaces: &Surfaces,
+    throttle: f64,
+    d: &ChannelDisturbance,
+) -> BodyDerivative {
     let m = airframe.mass.mass_kg;
     let v_b = x.v_body_mps;
     let w_b = x.omega_b_radps;
     // φ and θ only matter to a μ disturbance: extracted there, not on every call.
     let s = x.air_state_without_attitude();
 
-    let loads = (physics.aerodynamics || physics.thrust).then(|| airframe.loads(&s, surfaces, xcg_chord));
+    let loads = (physics.aerodynamics || physics.thrust).then(|| airframe.loads_with(&s, surfaces, xcg_chord, axes));
     let mut force = Vector3::zeros();
     let mut moment = Vector3::zeros();
     if let Some(l) = &loads {
@@ -206,6 +222,11 @@ pub fn derivative(
 pub fn euler_rates(omega_b: &Vector3<f64>, phi: f64, theta: f64) -> Vector3<f64> {
     let (sp, cp) = phi.sin_cos();
     let (st, ct) = theta.sin_cos();
+    euler_rates_trig(omega_b, (sp, cp, st, ct))
+}
+
+/// [`euler_rates`] given (sin φ, cos φ, sin θ, cos θ).
+fn euler_rates_trig(omega_b: &Vector3<f64>, (sp, cp, st, ct): (f64, f64, f64, f64)) -> Vector3<f64> {
     let (p, q, r) = (omega_b[0], omega_b[1], omega_b[2]);
     Vector3::new(p + st / ct * (q * sp + r * cp), q * cp - r * sp, (q * sp + r * cp) / ct)
 }
@@ -276,8 +297,13 @@ impl BookState {
 
     /// [`BookState::rates`] given `x`'s [`AirState`] `s`.
     pub(crate) fn rates_at(x: &BodyState, s: &AirState, dx: &BodyDerivative) -> (BookState, f64) {
-        let e = euler_rates(&dx.omega_kinematic_b, s.phi_rad, s.theta_rad);
-        let w = wind::wind_rates(&x.v_body_mps, &dx.v_body_dot, s.phi_rad, s.theta_rad, e[0], e[1]);
+        Self::rates_trig(x, &Trig::new(s.alpha_rad, s.beta_rad, s.phi_rad, s.theta_rad), dx)
+    }
+
+    /// [`BookState::rates`] given the [`Trig`] of `x`'s α, β, φ, θ.
+    pub(crate) fn rates_trig(x: &BodyState, t: &Trig, dx: &BodyDerivative) -> (BookState, f64) {
+        let e = euler_rates_trig(&dx.omega_kinematic_b, t.attitude());
+        let w = wind::wind_rates_trig(&x.v_body_mps, &dx.v_body_dot, t, e[0], e[1]);
         (
             BookState {
                 vt_mps: w[0],

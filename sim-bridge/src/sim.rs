@@ -14,7 +14,8 @@ use std::collections::VecDeque;
 
 use nalgebra::{SVector, UnitQuaternion, Vector3};
 
-use crate::airframe::{AirState, Airframe, Surfaces, WindAxes};
+use crate::airframe::wind::Trig;
+use crate::airframe::{AirState, Airframe, SharedAxes, Surfaces, WindAxes};
 use crate::dynamics::{self, BodyDerivative, BodyState, BookState, ChannelDisturbance, Physics};
 
 /// Numerical integrator of the continuous states.
@@ -322,6 +323,8 @@ fn unpack(x: &Packed) -> (BodyState, Vector3<f64>) {
 #[derive(Debug, Clone)]
 pub struct Simulator {
     airframe: Airframe,
+    /// The airframe's table layout, checked once (it cannot change: the airframe is private).
+    axes: SharedAxes,
     config: SimConfig,
     substeps: usize,
     delay_frames: usize,
@@ -350,6 +353,7 @@ impl Simulator {
         let substeps = config.validate()?;
         let delay_frames = (config.state_delay_s / config.frame_s).round() as usize;
         let mut sim = Simulator {
+            axes: airframe.shared_axes(),
             airframe,
             config,
             substeps,
@@ -417,8 +421,9 @@ impl Simulator {
         let (body, surf) = unpack(x);
         let surfaces = self.effective(&surf);
         let d = self.config.disturbance.at(t);
-        let dx = dynamics::derivative(
+        let dx = dynamics::derivative_with(
             &self.airframe,
+            self.axes,
             &self.config.physics,
             self.config.xcg_chord,
             &body,
@@ -480,11 +485,12 @@ impl Simulator {
         let x = pack(&self.body, &self.surfaces);
         let (out, dx) = self.derivative(t, &x);
         let (air, psi) = self.body.air_state_and_psi();
-        let (book_dot, mu_dot) = BookState::rates_at(&self.body, &air, &dx);
+        let trig = Trig::new(air.alpha_rad, air.beta_rad, air.phi_rad, air.theta_rad);
+        let (book_dot, mu_dot) = BookState::rates_trig(&self.body, &trig, &dx);
         let surfaces = Surfaces::from_vector(&self.surfaces);
-        let loads = dx
-            .loads
-            .unwrap_or_else(|| self.airframe.loads(&air, &self.effective(&self.surfaces), self.config.xcg_chord));
+        let loads = dx.loads.unwrap_or_else(|| {
+            self.airframe.loads_with(&air, &self.effective(&self.surfaces), self.config.xcg_chord, self.axes)
+        });
         let mut force = Vector3::zeros();
         if self.config.physics.aerodynamics {
             force += loads.aero_force_b_n;
@@ -498,7 +504,7 @@ impl Simulator {
             body: self.body,
             air,
             book: BookState::from_air(&self.body, &air, psi),
-            wind: WindAxes::new(&air, &loads),
+            wind: WindAxes::with_trig(&air, &loads, &trig),
             surfaces,
             throttle: self.command.throttle,
             x1_dot: Vector3::new(book_dot.alpha_rad, book_dot.beta_rad, mu_dot),

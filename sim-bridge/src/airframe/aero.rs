@@ -1,7 +1,7 @@
 //! Aerodynamic coefficient build-up (the book's CX, CY, CZ, CL, CM, CN, DLDA, DLDR,
 //! DNDA, DNDR and DAMP functions, assembled as in its subroutine F).
 
-use super::table::{Axis, Table1, Table2};
+use super::table::{Query, Table1, Table2};
 
 /// Damping derivatives versus α (deg), per radian of the non-dimensional rates.
 #[derive(Debug, Clone, PartialEq)]
@@ -137,6 +137,36 @@ impl AeroData {
         xcg_ref_chord: f64,
         scale: &AeroScale,
     ) -> AeroCoefficients {
+        self.coefficients_with(input, span_m, chord_m, xcg_ref_chord, scale, false)
+    }
+
+    /// Whether every table shares its breakpoints with the reference of its query: α with
+    /// `cx`'s columns, β with `dlda`'s rows, |β| with `cl`'s rows, the elevator with `cx`'s rows.
+    /// Then one bracket per query serves every table.
+    pub fn shared_axes(&self) -> bool {
+        let d = &self.damping;
+        let alpha = self.cx.cols;
+        let alpha_1d = [&d.cxq, &d.cyr, &d.cyp, &d.czq, &d.clr, &d.clp, &d.cmq, &d.cnr, &d.cnp, &self.cz0];
+        let alpha_2d = [&self.cx, &self.cm, &self.cl, &self.cn, &self.dlda, &self.dldr, &self.dnda, &self.dndr];
+        alpha_1d.iter().all(|t| t.axis.identical(&alpha))
+            && alpha_2d.iter().all(|t| t.cols.identical(&alpha))
+            && [&self.dldr, &self.dnda, &self.dndr].iter().all(|t| t.rows.identical(&self.dlda.rows))
+            && self.cn.rows.identical(&self.cl.rows)
+            && self.cm.rows.identical(&self.cx.rows)
+    }
+
+    /// [`AeroData::coefficients`], bit for bit; `shared` must be [`AeroData::shared_axes`]
+    /// (or false, which checks each table's axes).
+    pub(crate) fn coefficients_with(
+        &self,
+        input: &AeroInput,
+        span_m: f64,
+        chord_m: f64,
+        xcg_ref_chord: f64,
+        scale: &AeroScale,
+        shared: bool,
+    ) -> AeroCoefficients {
+        debug_assert!(!shared || self.shared_axes());
         let a = input.alpha_rad.to_degrees();
         let b = input.beta_rad.to_degrees();
         let el = input.elevator_rad.to_degrees();
@@ -147,29 +177,18 @@ impl AeroData {
         // Each query is bracketed once per distinct axis (the tables of a file usually share
         // their α, β and elevator breakpoints); a table on another axis brackets for itself.
         // The values are bit-identical to evaluating every table on its own.
-        let alpha_axis = self.cx.cols;
-        let ba = alpha_axis.bracket(a);
-        let at_a = |ax: &Axis| if *ax == alpha_axis { ba } else { ax.bracket(a) };
-        let t1 = |t: &Table1| t.eval_at(&at_a(&t.axis));
-        let beta_axis = self.dlda.rows;
-        let bb = beta_axis.bracket(b);
-        let at_b = |ax: &Axis| if *ax == beta_axis { bb } else { ax.bracket(b) };
-        let t2b = |t: &Table2| t.eval_at(&at_b(&t.rows), &at_a(&t.cols));
-        let abs_beta_axis = self.cl.rows;
-        let bab = abs_beta_axis.bracket(b.abs());
-        let at_abs_b = |ax: &Axis| if *ax == abs_beta_axis { bab } else { ax.bracket(b.abs()) };
+        let qa = Query::with_shared(&self.cx.cols, a, shared);
+        let qb = Query::with_shared(&self.dlda.rows, b, shared);
+        let qab = Query::with_shared(&self.cl.rows, b.abs(), shared);
+        let qel = Query::with_shared(&self.cx.rows, el, shared);
         let odd = |t: &Table2| {
-            let v = t.eval_at(&at_abs_b(&t.rows), &at_a(&t.cols));
+            let v = t.eval_q(&qab, &qa);
             if b < 0.0 {
                 -v
             } else {
                 v
             }
         };
-        let el_axis = self.cx.rows;
-        let be = el_axis.bracket(el);
-        let at_el = |ax: &Axis| if *ax == el_axis { be } else { ax.bracket(el) };
-        let t2e = |t: &Table2| t.eval_at(&at_el(&t.rows), &at_a(&t.cols));
 
         let tvt = 0.5 / input.vt_mps;
         let b2v = span_m * tvt;
@@ -179,25 +198,34 @@ impl AeroData {
         // Each coefficient is its full build-up plus (s − 1)·part for a group scale s ≠ 1, so
         // that at s = 1 nothing changes in the last bit.
         let (fs, ms, cs) = (scale.force - 1.0, scale.moment - 1.0, scale.control - 1.0);
-        let (dlda, dldr, dnda, dndr) = (t2b(&self.dlda), t2b(&self.dldr), t2b(&self.dnda), t2b(&self.dndr));
-        let cx = t2e(&self.cx) + cq * t1(&d.cxq);
+        let (dlda, dldr, dnda, dndr) = (
+            self.dlda.eval_q(&qb, &qa),
+            self.dldr.eval_q(&qb, &qa),
+            self.dnda.eval_q(&qb, &qa),
+            self.dndr.eval_q(&qb, &qa),
+        );
+        let cx = self.cx.eval_q(&qel, &qa) + cq * d.cxq.eval_q(&qa);
         let cy_ctrl = self.cy_aileron * dail + self.cy_rudder * drdr;
         let mut cy = self.cy_beta_per_deg * b
             + self.cy_aileron * dail
             + self.cy_rudder * drdr
-            + b2v * (t1(&d.cyr) * input.r_radps + t1(&d.cyp) * input.p_radps);
+            + b2v * (d.cyr.eval_q(&qa) * input.r_radps + d.cyp.eval_q(&qa) * input.p_radps);
         let cz_ctrl = self.cz_elevator * (el / self.cz_elevator_norm_deg);
-        let mut cz = t1(&self.cz0) * (1.0 - (b / self.cz_beta_scale_deg).powi(2))
+        let mut cz = self.cz0.eval_q(&qa) * (1.0 - (b / self.cz_beta_scale_deg).powi(2))
             + self.cz_elevator * (el / self.cz_elevator_norm_deg)
-            + cq * t1(&d.czq);
+            + cq * d.czq.eval_q(&qa);
         let cl_ctrl = dlda * dail + dldr * drdr;
-        let mut cl =
-            odd(&self.cl) + dlda * dail + dldr * drdr + b2v * (t1(&d.clr) * input.r_radps + t1(&d.clp) * input.p_radps);
-        let cm_table = t2e(&self.cm);
-        let mut cm_aero = cm_table + cq * t1(&d.cmq);
+        let mut cl = odd(&self.cl)
+            + dlda * dail
+            + dldr * drdr
+            + b2v * (d.clr.eval_q(&qa) * input.r_radps + d.clp.eval_q(&qa) * input.p_radps);
+        let cm_table = self.cm.eval_q(&qel, &qa);
+        let mut cm_aero = cm_table + cq * d.cmq.eval_q(&qa);
         let cn_ctrl = dnda * dail + dndr * drdr;
-        let mut cn_aero =
-            odd(&self.cn) + dnda * dail + dndr * drdr + b2v * (t1(&d.cnr) * input.r_radps + t1(&d.cnp) * input.p_radps);
+        let mut cn_aero = odd(&self.cn)
+            + dnda * dail
+            + dndr * drdr
+            + b2v * (d.cnr.eval_q(&qa) * input.r_radps + d.cnp.eval_q(&qa) * input.p_radps);
         let mut cx = cx;
         if fs != 0.0 || cs != 0.0 || ms != 0.0 {
             let cm_ctrl = cm_table - self.cm.eval(0.0, a);

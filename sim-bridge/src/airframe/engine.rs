@@ -1,7 +1,7 @@
 //! The F100 engine of the book: throttle gearing, first-order power lag with an
 //! afterburner threshold, and thrust tables in altitude and Mach.
 
-use super::table::Table2;
+use super::table::{Query, Table2};
 
 /// Engine data (power in percent, thrust in N along body +x).
 #[derive(Debug, Clone, PartialEq)]
@@ -82,15 +82,23 @@ impl Engine {
 
     /// Thrust (N) at power `power_pct`, altitude `alt_m` and Mach `mach`.
     pub fn thrust_n(&self, power_pct: f64, alt_m: f64, mach: f64) -> f64 {
+        self.thrust_n_with(power_pct, alt_m, mach, false)
+    }
+
+    /// Whether the idle, military and maximum thrust tables share their breakpoints.
+    pub fn shared_axes(&self) -> bool {
+        [&self.idle_n, &self.max_n]
+            .iter()
+            .all(|t| t.rows.identical(&self.mil_n.rows) && t.cols.identical(&self.mil_n.cols))
+    }
+
+    /// [`Engine::thrust_n`], bit for bit; `shared` must be [`Engine::shared_axes`] (or false).
+    pub(crate) fn thrust_n_with(&self, power_pct: f64, alt_m: f64, mach: f64, shared: bool) -> f64 {
+        debug_assert!(!shared || self.shared_axes());
         // The three tables usually share their breakpoints: bracket once (bit-identical).
-        let (rh, rm) = (self.mil_n.rows.bracket(alt_m), self.mil_n.cols.bracket(mach));
-        let eval = |t: &Table2| {
-            if t.rows == self.mil_n.rows && t.cols == self.mil_n.cols {
-                t.eval_at(&rh, &rm)
-            } else {
-                t.eval(alt_m, mach)
-            }
-        };
+        let (qh, qm) =
+            (Query::with_shared(&self.mil_n.rows, alt_m, shared), Query::with_shared(&self.mil_n.cols, mach, shared));
+        let eval = |t: &Table2| t.eval_q(&qh, &qm);
         let mil = eval(&self.mil_n);
         let th = self.afterburner_threshold_pct;
         if power_pct < th {

@@ -177,6 +177,17 @@ pub struct Loads {
     pub moment_b_nm: Vector3<f64>,
 }
 
+/// Which table groups of an airframe share their breakpoints ([`Airframe::shared_axes`]),
+/// checked once so that the hot path brackets each query once without comparing axes.
+/// The default (nothing known) checks every table; the numbers are the same either way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SharedAxes {
+    /// [`AeroData::shared_axes`].
+    pub aero: bool,
+    /// [`Engine::shared_axes`].
+    pub engine: bool,
+}
+
 /// An airframe: data plus the derived constants, and the aerodynamic scale of this
 /// instance (1 for the true aircraft).
 #[derive(Debug, Clone, PartialEq)]
@@ -258,8 +269,18 @@ impl Airframe {
         self.atmosphere.air_data(alt_m, vt_mps)
     }
 
+    /// Which of its table groups share their breakpoints (valid while the tables' axes are
+    /// not changed).
+    pub fn shared_axes(&self) -> SharedAxes {
+        SharedAxes { aero: self.aero.shared_axes(), engine: self.engine.shared_axes() }
+    }
+
     /// Total aerodynamic coefficients at a state, surfaces and c.g.
     pub fn coefficients(&self, s: &AirState, u: &Surfaces, xcg_chord: f64) -> AeroCoefficients {
+        self.coefficients_with(s, u, xcg_chord, SharedAxes::default())
+    }
+
+    fn coefficients_with(&self, s: &AirState, u: &Surfaces, xcg_chord: f64, axes: SharedAxes) -> AeroCoefficients {
         let input = AeroInput {
             vt_mps: s.vt_mps,
             alpha_rad: s.alpha_rad,
@@ -273,19 +294,25 @@ impl Airframe {
             xcg_chord,
         };
         let g = &self.geometry;
-        self.aero.coefficients(&input, g.span_m, g.chord_m, g.xcg_ref_chord, &self.aero_scale)
+        self.aero.coefficients_with(&input, g.span_m, g.chord_m, g.xcg_ref_chord, &self.aero_scale, axes.aero)
     }
 
     /// Aerodynamic and propulsive loads at a state, surfaces and c.g.
     pub fn loads(&self, s: &AirState, u: &Surfaces, xcg_chord: f64) -> Loads {
+        self.loads_with(s, u, xcg_chord, SharedAxes::default())
+    }
+
+    /// [`Airframe::loads`], bit for bit; `axes` must be [`Airframe::shared_axes`] (or the
+    /// default, which checks every table).
+    pub(crate) fn loads_with(&self, s: &AirState, u: &Surfaces, xcg_chord: f64, axes: SharedAxes) -> Loads {
         let air = self.air_data(s.alt_m, s.vt_mps);
-        let c = self.coefficients(s, u, xcg_chord);
+        let c = self.coefficients_with(s, u, xcg_chord, axes);
         let g = &self.geometry;
         let qs = air.qbar_pa * g.wing_area_m2;
         Loads {
             air,
             coefficients: c,
-            thrust_n: self.engine.thrust_n(s.power_pct, s.alt_m, air.mach),
+            thrust_n: self.engine.thrust_n_with(s.power_pct, s.alt_m, air.mach, axes.engine),
             aero_force_b_n: qs * Vector3::new(c.cx, c.cy, c.cz),
             moment_b_nm: Vector3::new(qs * g.span_m * c.cl, qs * g.chord_m * c.cm, qs * g.span_m * c.cn),
         }

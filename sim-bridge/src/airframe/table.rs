@@ -31,6 +31,15 @@ pub struct Bracket {
 }
 
 impl Axis {
+    /// The same breakpoints, bit for bit (cheaper than `==` on the floats, and never true
+    /// for two axes that could bracket a query differently).
+    #[inline(always)]
+    pub fn identical(&self, other: &Axis) -> bool {
+        (self.x0.to_bits() == other.x0.to_bits())
+            & (self.step.to_bits() == other.step.to_bits())
+            & (self.len == other.len)
+    }
+
     /// Breakpoint `i`.
     pub fn at(&self, i: usize) -> f64 {
         self.x0 + self.step * i as f64
@@ -60,6 +69,43 @@ impl Axis {
     }
 }
 
+/// A query bracketed once, reused by every table on an equal axis (a table on another axis
+/// brackets the query for itself): bit-identical to evaluating each table on its own.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Query {
+    axis: Axis,
+    x: f64,
+    bracket: Bracket,
+    /// Every table it is used on is known to have an identical axis (no check per table).
+    shared: bool,
+}
+
+impl Query {
+    /// `x` bracketed on `axis`.
+    #[inline(always)]
+    pub fn new(axis: &Axis, x: f64) -> Self {
+        Query { axis: *axis, x, bracket: axis.bracket(x), shared: false }
+    }
+
+    /// `x` bracketed on `axis`, for tables whose axes are known to be identical to `axis`
+    /// (checked once, e.g. by [`crate::airframe::Airframe::shared_axes`]); with `shared`
+    /// false this is [`Query::new`].
+    #[inline(always)]
+    pub fn with_shared(axis: &Axis, x: f64, shared: bool) -> Self {
+        Query { axis: *axis, x, bracket: axis.bracket(x), shared }
+    }
+
+    /// The query's bracket on `axis`.
+    #[inline(always)]
+    pub fn on(&self, axis: &Axis) -> Bracket {
+        if self.shared || axis.identical(&self.axis) {
+            self.bracket
+        } else {
+            axis.bracket(self.x)
+        }
+    }
+}
+
 /// A one-dimensional table `T(x)`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table1 {
@@ -74,6 +120,12 @@ impl Table1 {
     #[inline]
     pub fn eval(&self, x: f64) -> f64 {
         self.eval_at(&self.axis.bracket(x))
+    }
+
+    /// The value at a [`Query`]: [`Table1::eval`] at its `x`, bit for bit.
+    #[inline(always)]
+    pub fn eval_q(&self, q: &Query) -> f64 {
+        self.eval_at(&q.on(&self.axis))
     }
 
     /// The value at a query already bracketed on this table's axis (`self.axis.bracket(x)`,
@@ -107,6 +159,12 @@ impl Table2 {
     #[inline]
     pub fn eval(&self, row: f64, col: f64) -> f64 {
         self.eval_at(&self.rows.bracket(row), &self.cols.bracket(col))
+    }
+
+    /// The value at two [`Query`]s: [`Table2::eval`] at their `x`, bit for bit.
+    #[inline(always)]
+    pub fn eval_q(&self, row: &Query, col: &Query) -> f64 {
+        self.eval_at(&row.on(&self.rows), &col.on(&self.cols))
     }
 
     /// The value at queries already bracketed on this table's axes: bit-identical to

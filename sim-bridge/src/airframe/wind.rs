@@ -28,16 +28,47 @@ pub struct WindAxes {
 
 /// sin μ cos γ and cos μ cos γ as functions of (α, β, φ, θ), with their partial
 /// derivatives: `[value, d/dα, d/dβ, d/dφ, d/dθ]`.
+/// sin and cos of α, β, φ and θ, computed once for the several wind-axis formulas of one
+/// state (bit-identical to each formula taking them itself).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Trig {
+    sa: f64,
+    ca: f64,
+    sb: f64,
+    cb: f64,
+    sp: f64,
+    cp: f64,
+    st: f64,
+    ct: f64,
+}
+
+impl Trig {
+    /// The sines and cosines of α, β, φ, θ (rad).
+    pub(crate) fn new(alpha: f64, beta: f64, phi: f64, theta: f64) -> Self {
+        let (sa, ca) = alpha.sin_cos();
+        let (sb, cb) = beta.sin_cos();
+        let (sp, cp) = phi.sin_cos();
+        let (st, ct) = theta.sin_cos();
+        Trig { sa, ca, sb, cb, sp, cp, st, ct }
+    }
+
+    /// (sin φ, cos φ, sin θ, cos θ).
+    pub(crate) fn attitude(&self) -> (f64, f64, f64, f64) {
+        (self.sp, self.cp, self.st, self.ct)
+    }
+}
+
 struct MuTerms {
     s: [f64; 5],
     c: [f64; 5],
 }
 
 fn mu_terms(alpha: f64, beta: f64, phi: f64, theta: f64) -> MuTerms {
-    let (sa, ca) = alpha.sin_cos();
-    let (sb, cb) = beta.sin_cos();
-    let (sp, cp) = phi.sin_cos();
-    let (st, ct) = theta.sin_cos();
+    mu_terms_trig(&Trig::new(alpha, beta, phi, theta))
+}
+
+fn mu_terms_trig(t: &Trig) -> MuTerms {
+    let Trig { sa, ca, sb, cb, sp, cp, st, ct } = *t;
     MuTerms {
         s: [
             st * ca * sb + sp * ct * cb - sa * sb * cp * ct,
@@ -52,10 +83,11 @@ fn mu_terms(alpha: f64, beta: f64, phi: f64, theta: f64) -> MuTerms {
 
 /// sin γ from (α, β, φ, θ) (f16-checks.md §2.1).
 pub fn sin_gamma(alpha: f64, beta: f64, phi: f64, theta: f64) -> f64 {
-    let (sa, ca) = alpha.sin_cos();
-    let (sb, cb) = beta.sin_cos();
-    let (sp, cp) = phi.sin_cos();
-    let (st, ct) = theta.sin_cos();
+    sin_gamma_trig(&Trig::new(alpha, beta, phi, theta))
+}
+
+fn sin_gamma_trig(t: &Trig) -> f64 {
+    let Trig { sa, ca, sb, cb, sp, cp, st, ct } = *t;
     ca * cb * st - (sp * sb + cp * sa * cb) * ct
 }
 
@@ -65,9 +97,18 @@ pub fn mu(alpha: f64, beta: f64, phi: f64, theta: f64) -> f64 {
     t.s[0].atan2(t.c[0])
 }
 
+fn mu_trig(t: &Trig) -> f64 {
+    let t = mu_terms_trig(t);
+    t.s[0].atan2(t.c[0])
+}
+
 /// Partial derivatives of μ with respect to (α, β, φ, θ).
 pub fn mu_partials(alpha: f64, beta: f64, phi: f64, theta: f64) -> [f64; 4] {
-    let t = mu_terms(alpha, beta, phi, theta);
+    mu_partials_trig(&Trig::new(alpha, beta, phi, theta))
+}
+
+fn mu_partials_trig(t: &Trig) -> [f64; 4] {
+    let t = mu_terms_trig(t);
     let n = t.s[0] * t.s[0] + t.c[0] * t.c[0];
     let mut d = [0.0; 4];
     for (i, di) in d.iter_mut().enumerate() {
@@ -88,14 +129,27 @@ pub fn wind_rates(
     theta_dot: f64,
 ) -> [f64; 4] {
     let (u, v, w) = (v_b[0], v_b[1], v_b[2]);
+    let vt = v_b.norm();
+    let alpha = w.atan2(u);
+    let beta = (v / vt).asin();
+    wind_rates_trig(v_b, v_b_dot, &Trig::new(alpha, beta, phi, theta), phi_dot, theta_dot)
+}
+
+/// [`wind_rates`] given the [`Trig`] of the state's α, β (as `v_b` gives them), φ and θ.
+pub(crate) fn wind_rates_trig(
+    v_b: &Vector3<f64>,
+    v_b_dot: &Vector3<f64>,
+    t: &Trig,
+    phi_dot: f64,
+    theta_dot: f64,
+) -> [f64; 4] {
+    let (u, v, w) = (v_b[0], v_b[1], v_b[2]);
     let (ud, vd, wd) = (v_b_dot[0], v_b_dot[1], v_b_dot[2]);
     let vt = v_b.norm();
     let vt_dot = (u * ud + v * vd + w * wd) / vt;
-    let alpha = w.atan2(u);
-    let beta = (v / vt).asin();
     let alpha_dot = (u * wd - w * ud) / (u * u + w * w);
-    let beta_dot = (vt * vd - v * vt_dot) / (vt * vt * beta.cos());
-    let d = mu_partials(alpha, beta, phi, theta);
+    let beta_dot = (vt * vd - v * vt_dot) / (vt * vt * t.cb);
+    let d = mu_partials_trig(t);
     let mu_dot = d[0] * alpha_dot + d[1] * beta_dot + d[2] * phi_dot + d[3] * theta_dot;
     [vt_dot, alpha_dot, beta_dot, mu_dot]
 }
@@ -103,15 +157,19 @@ pub fn wind_rates(
 impl WindAxes {
     /// Wind-axis quantities of a state with its loads (f16-checks.md §2.1).
     pub fn new(s: &AirState, loads: &Loads) -> Self {
-        let (sa, ca) = s.alpha_rad.sin_cos();
-        let (sb, cb) = s.beta_rad.sin_cos();
+        Self::with_trig(s, loads, &Trig::new(s.alpha_rad, s.beta_rad, s.phi_rad, s.theta_rad))
+    }
+
+    /// [`WindAxes::new`] given the [`Trig`] of `s`.
+    pub(crate) fn with_trig(s: &AirState, loads: &Loads, t: &Trig) -> Self {
+        let (sa, ca, sb, cb) = (t.sa, t.ca, t.sb, t.cb);
         let f = &loads.aero_force_b_n;
         let (x, y, z) = (f[0], f[1], f[2]);
         WindAxes {
             alpha_rad: s.alpha_rad,
             beta_rad: s.beta_rad,
-            mu_rad: mu(s.alpha_rad, s.beta_rad, s.phi_rad, s.theta_rad),
-            gamma_rad: sin_gamma(s.alpha_rad, s.beta_rad, s.phi_rad, s.theta_rad).clamp(-1.0, 1.0).asin(),
+            mu_rad: mu_trig(t),
+            gamma_rad: sin_gamma_trig(t).clamp(-1.0, 1.0).asin(),
             qbar_pa: loads.air.qbar_pa,
             lift_n: x * sa - z * ca,
             drag_n: -(ca * cb * x + sb * y + sa * cb * z),
