@@ -21,6 +21,20 @@ pub const PAPER_SPEED_MPS: f64 = 238.9;
 /// The paper's initial altitude, m (10 000 ft).
 pub const PAPER_ALTITUDE_M: f64 = 3048.0;
 
+/// The level trim at the paper's condition (238.9 m/s, 3048 m, c.g. 0.35) that `fly` and
+/// [`crate::bench`] start from.
+pub fn paper_trim(airframe: &Airframe) -> Result<crate::trim::Trim, TrimError> {
+    trim(
+        airframe,
+        &TrimRequest {
+            speed_mps: PAPER_SPEED_MPS,
+            altitude_m: PAPER_ALTITUDE_M,
+            xcg_chord: 0.35,
+            manoeuvre: Manoeuvre::Level,
+        },
+    )
+}
+
 /// Command-line arguments.
 #[derive(Debug, Parser)]
 #[command(name = "sim-bridge", version, about = "Nonlinear 6-DOF F-16 simulator (Stevens & Lewis)")]
@@ -328,15 +342,7 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
             if !(seconds.is_finite() && seconds > 0.0 && seconds <= 3600.0) {
                 return Err(CliError::Argument(format!("--seconds must be in (0, 3600], got {seconds}")));
             }
-            let t = trim(
-                &airframe,
-                &TrimRequest {
-                    speed_mps: PAPER_SPEED_MPS,
-                    altitude_m: PAPER_ALTITUDE_M,
-                    xcg_chord: 0.35,
-                    manoeuvre: Manoeuvre::Level,
-                },
-            )?;
+            let t = paper_trim(&airframe)?;
             let config = SimConfig::default();
             let mut sim = Simulator::new(airframe, config, t.body_state(), t.command())?;
             let frames = (seconds / config.frame_s).round() as u64;

@@ -12,10 +12,12 @@
 //! - [`cli`]: the `sim-bridge` command line (the binary is a thin wrapper).
 //! - [`wire`]: MAVLink — the generated cfbs dialect, the datagram codec and the HIL messages.
 //! - [`hil`]: the HIL endpoint over UDP (`sim-bridge run`): lockstep and real-time pacing.
+//! - [`bench`]: the open-loop frame-rate benchmark (`examples/sim_speed.rs`, `cfbs bench`).
 //!
 //! SI units and radians at every public interface.
 
 pub mod airframe;
+pub mod bench;
 pub mod cli;
 pub mod dynamics;
 pub mod hil;
