@@ -14,7 +14,7 @@ use crate::dynamics::{self, BookState, ChannelDisturbance, Physics};
 use crate::hil::{self, HilConfig, HilError, HilStats, Pacing};
 use crate::scenario::{PlantError, Scenario, ScenarioError};
 use crate::sim::{SimConfig, SimConfigError, Simulator};
-use crate::trim::{trim, Manoeuvre, TrimError, TrimRequest};
+use crate::trim::{trim, trim_unconstrained, Manoeuvre, TrimError, TrimRequest};
 
 /// The paper's initial condition: 238.9 m/s at 10 000 ft.
 pub const PAPER_SPEED_MPS: f64 = 238.9;
@@ -162,6 +162,23 @@ pub enum CliError {
     /// Writing the output failed.
     #[error("cannot write output: {0}")]
     Output(#[from] std::io::Error),
+    /// `trim` found the equilibrium, printed it, and the aircraft cannot fly it.
+    #[error("trim infeasible: it needs throttle {throttle:.4}, outside 0..1")]
+    InfeasibleTrim {
+        /// The throttle the equilibrium needs.
+        throttle: f64,
+    },
+}
+
+impl CliError {
+    /// The process exit code for this error: 3 for an infeasible trim (its solution was
+    /// printed), 1 otherwise (clap's usage errors exit 2 before any of this).
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            CliError::InfeasibleTrim { .. } => 3,
+            _ => 1,
+        }
+    }
 }
 
 /// Input of `sim-bridge derivatives`.
@@ -309,12 +326,20 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
                 (None, Some(q)) => Manoeuvre::PullUp { rate_radps: q },
                 (None, None) => Manoeuvre::Level,
             };
-            let t =
-                trim(&airframe, &TrimRequest { speed_mps: speed, altitude_m: altitude, xcg_chord: xcg, manoeuvre })?;
+            // The equilibrium is printed even when it needs a throttle outside 0..1 (marked
+            // "feasible": false, exit code 3); the simulator and the daemon use trim(), which
+            // refuses it.
+            let t = trim_unconstrained(
+                &airframe,
+                &TrimRequest { speed_mps: speed, altitude_m: altitude, xcg_chord: xcg, manoeuvre },
+            )?;
             if json {
                 writeln!(out, "{}", serde_json::to_string(&t).map_err(|e| CliError::Argument(e.to_string()))?)?;
             } else {
                 writeln!(out, "trim at {speed} m/s, {altitude} m, xcg {xcg} ({manoeuvre:?})")?;
+                if !t.feasible {
+                    writeln!(out, "  INFEASIBLE: throttle {:.4} outside 0..1", t.throttle)?;
+                }
                 writeln!(out, "  throttle   {:10.6}   (power {:.3} %)", t.throttle, t.power_pct)?;
                 writeln!(out, "  elevator   {:10.6} deg", t.elevator_deg)?;
                 writeln!(out, "  aileron    {:10.6} deg", t.aileron_deg)?;
@@ -324,6 +349,10 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
                 writeln!(out, "  phi, theta {:10.6}, {:.6} rad", t.phi_rad, t.theta_rad)?;
                 writeln!(out, "  p, q, r    {:10.6}, {:.6}, {:.6} rad/s", t.p_radps, t.q_radps, t.r_radps)?;
                 writeln!(out, "  residual   {:10.3e}", t.residual)?;
+                writeln!(out, "  feasible   {}", t.feasible)?;
+            }
+            if !t.feasible {
+                return Err(CliError::InfeasibleTrim { throttle: t.throttle });
             }
         }
         Cmd::Derivatives { input } => {

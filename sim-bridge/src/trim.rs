@@ -71,6 +71,12 @@ pub struct Trim {
     pub power_pct: f64,
     /// Euclidean norm of the residual [V̇ (m/s²), α̇, β̇ (rad/s), ṗ, q̇, ṙ (rad/s²)].
     pub residual: f64,
+    /// Whether the aircraft can fly it: the throttle is within 0..1. Only
+    /// [`trim_unconstrained`] returns infeasible solutions; [`trim`] refuses them.
+    pub feasible: bool,
+    /// Newton iterations used.
+    #[serde(skip)]
+    pub iterations: usize,
     /// True airspeed, m/s.
     #[serde(skip)]
     pub speed_mps: f64,
@@ -224,8 +230,26 @@ impl Problem<'_> {
     }
 }
 
-/// Trims `airframe` for `req`.
+/// Trims `airframe` for `req`: a solution the aircraft can fly, or an error — among them
+/// `NoConvergence` with the reason "it needs a throttle outside 0..1" when the equilibrium
+/// exists only beyond full throttle (use [`trim_unconstrained`] to see it).
 pub fn trim(airframe: &Airframe, req: &TrimRequest) -> Result<Trim, TrimError> {
+    let t = trim_unconstrained(airframe, req)?;
+    if !t.feasible {
+        return Err(TrimError::NoConvergence {
+            residual: t.residual,
+            iterations: t.iterations,
+            reason: "it needs a throttle outside 0..1",
+        });
+    }
+    Ok(t)
+}
+
+/// Trims `airframe` for `req` without the throttle's 0..1 limit: the equilibrium of the
+/// equations, marked `feasible: false` when it needs a throttle outside 0..1 (Stevens &
+/// Lewis' 0.3 rad/s pull-up at 502 ft/s, sea level, c.g. 0.3 needs 1.023). For reporting;
+/// whatever flies the result needs [`trim`].
+pub fn trim_unconstrained(airframe: &Airframe, req: &TrimRequest) -> Result<Trim, TrimError> {
     let finite = [req.speed_mps, req.altitude_m, req.xcg_chord].iter().all(|v| v.is_finite());
     if !finite {
         return Err(TrimError::Invalid("speed, altitude and c.g. must be finite".into()));
@@ -292,9 +316,6 @@ pub fn trim(airframe: &Airframe, req: &TrimRequest) -> Result<Trim, TrimError> {
 }
 
 fn finish(prob: &Problem<'_>, x: &X, residual: f64, iterations: usize) -> Result<Trim, TrimError> {
-    if !(0.0..=1.0).contains(&x[0]) {
-        return Err(TrimError::NoConvergence { residual, iterations, reason: "it needs a throttle outside 0..1" });
-    }
     let b = prob.book(x);
     Ok(Trim {
         throttle: x[0],
@@ -310,6 +331,8 @@ fn finish(prob: &Problem<'_>, x: &X, residual: f64, iterations: usize) -> Result
         r_radps: b.r_radps,
         power_pct: b.power_pct,
         residual,
+        feasible: (0.0..=1.0).contains(&x[0]),
+        iterations,
         speed_mps: prob.req.speed_mps,
         altitude_m: prob.req.altitude_m,
     })

@@ -112,3 +112,29 @@ fn fly_json_holds_the_trim_and_bad_arguments_fail_with_a_message() {
     assert_eq!(code, 1);
     assert!(err.contains("/nonexistent.toml"), "{err}");
 }
+
+#[test]
+fn an_infeasible_trim_prints_its_solution_marked_infeasible_and_exits_3() {
+    // Stevens & Lewis Table 3.6-3, pull-up column: 502 ft/s at sea level, c.g. 0.3, pitch
+    // rate 0.3 rad/s; the book prints throttle 1.023 (beyond full throttle).
+    let args = ["trim", "--speed", "153.0096", "--altitude", "0", "--xcg", "0.3", "--pull-up-rate", "0.3"];
+    let (code, out, err) = sim_bridge(&[&args[..], &["--json"]].concat());
+    assert_eq!(code, 3, "{err}");
+    let v = json(&out);
+    assert_eq!(v["feasible"], serde_json::Value::Bool(false), "{out}");
+    let throttle = v["throttle"].as_f64().expect("throttle");
+    // 1.0240 here against the printed 1.023 (the level trim, too, differs from the book in the
+    // last printed digit: tests/trim.rs)
+    assert!((throttle - 1.023).abs() <= 2e-3, "throttle {throttle}");
+    assert!(v["residual"].as_f64().expect("residual") < 1e-9);
+    assert!((v["q_radps"].as_f64().expect("q") - 0.3).abs() < 1e-12);
+    assert!(err.contains("infeasible"), "{err}");
+    // the text form says so too, with the same exit code
+    let (code, out, _) = sim_bridge(&args);
+    assert_eq!(code, 3);
+    assert!(out.contains("INFEASIBLE: throttle 1.02"), "{out}");
+    // a feasible trim says "feasible": true and exits 0
+    let (code, out, err) = sim_bridge(&["trim", "--speed", "153.0096", "--altitude", "0", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(json(&out)["feasible"], serde_json::Value::Bool(true));
+}

@@ -69,3 +69,30 @@ fn impossible_or_invalid_trims_are_refused_with_a_reason() {
         trim(&a, &TrimRequest { speed_mps: f64::NAN, altitude_m: 0.0, xcg_chord: 0.35, manoeuvre: Manoeuvre::Level });
     assert!(nan.is_err());
 }
+
+#[test]
+fn trim_refuses_a_solution_beyond_full_throttle_and_trim_unconstrained_returns_it() {
+    use sim_bridge::trim::{trim_unconstrained, TrimError};
+    let a = Airframe::f16();
+    let req = TrimRequest {
+        speed_mps: 502.0 * FT,
+        altitude_m: 0.0,
+        xcg_chord: 0.3,
+        manoeuvre: Manoeuvre::PullUp { rate_radps: 0.3 },
+    };
+    // what the simulator, the daemon and the scenarios call: still an error
+    match trim(&a, &req) {
+        Err(TrimError::NoConvergence { reason, residual, .. }) => {
+            assert!(reason.contains("throttle outside 0..1"), "{reason}");
+            assert!(residual < 1e-9);
+        }
+        other => panic!("expected a refusal, got {other:?}"),
+    }
+    let t = trim_unconstrained(&a, &req).expect("the equilibrium exists");
+    assert!(!t.feasible);
+    assert!((t.throttle - 1.023).abs() <= 2e-3, "throttle {} (the book prints 1.023)", t.throttle);
+    // a feasible one is the same either way
+    let level = TrimRequest { manoeuvre: Manoeuvre::Level, ..req };
+    assert_eq!(trim(&a, &level).expect("level"), trim_unconstrained(&a, &level).expect("level"));
+    assert!(trim(&a, &level).expect("level").feasible);
+}
