@@ -144,14 +144,17 @@ pub fn derivative(
     throttle: f64,
     d: &ChannelDisturbance,
 ) -> BodyDerivative {
-    derivative_with(airframe, SharedAxes::default(), physics, xcg_chord, x, surfaces, throttle, d)
+    derivative_with(airframe, SharedAxes::default(), None, physics, xcg_chord, x, surfaces, throttle, d)
 }
 
-/// [`derivative`], bit for bit; `axes` must be `airframe.shared_axes()` (or the default).
+/// [`derivative`], bit for bit; `axes` must be `airframe.shared_axes()` (or the default) and
+/// `air`, when given, `x.air_state()` (its φ and θ are not read).
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 pub(crate) fn derivative_with(
     airframe: &Airframe,
     axes: SharedAxes,
+    air: Option<&AirState>,
     physics: &Physics,
     xcg_chord: f64,
     x: &BodyState,
@@ -163,7 +166,10 @@ pub(crate) fn derivative_with(
     let v_b = x.v_body_mps;
     let w_b = x.omega_b_radps;
     // φ and θ only matter to a μ disturbance: extracted there, not on every call.
-    let s = x.air_state_without_attitude();
+    let s = match air {
+        Some(s) => *s,
+        None => x.air_state_without_attitude(),
+    };
 
     let loads = (physics.aerodynamics || physics.thrust).then(|| airframe.loads_with(&s, surfaces, xcg_chord, axes));
     let mut force = Vector3::zeros();

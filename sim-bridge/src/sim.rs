@@ -417,13 +417,23 @@ impl Simulator {
         Surfaces::from_vector(&surf.component_mul(&self.config.actuators.effectiveness))
     }
 
+    /// The derivative at (`t`, `x`) packed, and as the dynamics gave it.
+    #[inline(always)]
     fn derivative(&self, t: f64, x: &Packed) -> (Packed, BodyDerivative) {
+        self.derivative_with_air(t, x, None)
+    }
+
+    /// [`Simulator::derivative`] given `x`'s air state when the caller has it (`air_state()`
+    /// of the same body: the airframe reads none of the fields that the attitude changes).
+    #[inline(always)]
+    fn derivative_with_air(&self, t: f64, x: &Packed, air: Option<&AirState>) -> (Packed, BodyDerivative) {
         let (body, surf) = unpack(x);
         let surfaces = self.effective(&surf);
         let d = self.config.disturbance.at(t);
         let dx = dynamics::derivative_with(
             &self.airframe,
             self.axes,
+            air,
             &self.config.physics,
             self.config.xcg_chord,
             &body,
@@ -483,8 +493,8 @@ impl Simulator {
     fn observe_with_derivative(&self) -> (Observation, (f64, Packed, Packed)) {
         let t = self.time_s();
         let x = pack(&self.body, &self.surfaces);
-        let (out, dx) = self.derivative(t, &x);
         let (air, psi) = self.body.air_state_and_psi();
+        let (out, dx) = self.derivative_with_air(t, &x, Some(&air));
         let trig = Trig::new(air.alpha_rad, air.beta_rad, air.phi_rad, air.theta_rad);
         let (book_dot, mu_dot) = BookState::rates_trig(&self.body, &trig, &dx);
         let surfaces = Surfaces::from_vector(&self.surfaces);
