@@ -8,7 +8,7 @@
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 use crate::airframe::wind::{self, Trig};
-use crate::airframe::{AirState, Airframe, Loads, SharedAxes, Surfaces};
+use crate::airframe::{AirState, Airframe, Loads, Surfaces, TableCache};
 
 /// The rigid-body and engine state of the aircraft.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -144,16 +144,16 @@ pub fn derivative(
     throttle: f64,
     d: &ChannelDisturbance,
 ) -> BodyDerivative {
-    derivative_with(airframe, SharedAxes::default(), None, physics, xcg_chord, x, surfaces, throttle, d)
+    derivative_with(airframe, &TableCache::default(), None, physics, xcg_chord, x, surfaces, throttle, d)
 }
 
-/// [`derivative`], bit for bit; `axes` must be `airframe.shared_axes()` (or the default) and
+/// [`derivative`], bit for bit; `tables` must be `airframe.table_cache()` (or the default) and
 /// `air`, when given, `x.air_state()` (its φ and θ are not read).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(crate) fn derivative_with(
     airframe: &Airframe,
-    axes: SharedAxes,
+    tables: &TableCache,
     air: Option<&AirState>,
     physics: &Physics,
     xcg_chord: f64,
@@ -171,7 +171,7 @@ pub(crate) fn derivative_with(
         None => x.air_state_without_attitude(),
     };
 
-    let loads = (physics.aerodynamics || physics.thrust).then(|| airframe.loads_with(&s, surfaces, xcg_chord, axes));
+    let loads = (physics.aerodynamics || physics.thrust).then(|| airframe.loads_with(&s, surfaces, xcg_chord, tables));
     let mut force = Vector3::zeros();
     let mut moment = Vector3::zeros();
     if let Some(l) = &loads {

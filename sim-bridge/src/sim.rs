@@ -15,7 +15,7 @@ use std::collections::VecDeque;
 use nalgebra::{SVector, UnitQuaternion, Vector3};
 
 use crate::airframe::wind::Trig;
-use crate::airframe::{AirState, Airframe, SharedAxes, Surfaces, WindAxes};
+use crate::airframe::{AirState, Airframe, Surfaces, TableCache, WindAxes};
 use crate::dynamics::{self, BodyDerivative, BodyState, BookState, ChannelDisturbance, Physics};
 
 /// Numerical integrator of the continuous states.
@@ -323,8 +323,9 @@ fn unpack(x: &Packed) -> (BodyState, Vector3<f64>) {
 #[derive(Debug, Clone)]
 pub struct Simulator {
     airframe: Airframe,
-    /// The airframe's table layout, checked once (it cannot change: the airframe is private).
-    axes: SharedAxes,
+    /// The airframe's tables as the hot path reads them, built once (the airframe is private:
+    /// it cannot change under the cache).
+    tables: TableCache,
     config: SimConfig,
     substeps: usize,
     delay_frames: usize,
@@ -353,7 +354,7 @@ impl Simulator {
         let substeps = config.validate()?;
         let delay_frames = (config.state_delay_s / config.frame_s).round() as usize;
         let mut sim = Simulator {
-            axes: airframe.shared_axes(),
+            tables: airframe.table_cache(),
             airframe,
             config,
             substeps,
@@ -432,7 +433,7 @@ impl Simulator {
         let d = self.config.disturbance.at(t);
         let dx = dynamics::derivative_with(
             &self.airframe,
-            self.axes,
+            &self.tables,
             air,
             &self.config.physics,
             self.config.xcg_chord,
@@ -499,7 +500,7 @@ impl Simulator {
         let (book_dot, mu_dot) = BookState::rates_trig(&self.body, &trig, &dx);
         let surfaces = Surfaces::from_vector(&self.surfaces);
         let loads = dx.loads.unwrap_or_else(|| {
-            self.airframe.loads_with(&air, &self.effective(&self.surfaces), self.config.xcg_chord, self.axes)
+            self.airframe.loads_with(&air, &self.effective(&self.surfaces), self.config.xcg_chord, &self.tables)
         });
         let mut force = Vector3::zeros();
         if self.config.physics.aerodynamics {

@@ -1,7 +1,7 @@
 //! Aerodynamic coefficient build-up (the book's CX, CY, CZ, CL, CM, CN, DLDA, DLDR,
 //! DNDA, DNDR and DAMP functions, assembled as in its subroutine F).
 
-use super::table::{Query, Table1, Table2};
+use super::table::{Bracket, Query, Table1, Table2};
 
 /// Damping derivatives versus α (deg), per radian of the non-dimensional rates.
 #[derive(Debug, Clone, PartialEq)]
@@ -84,6 +84,86 @@ pub struct AeroInput {
     pub xcg_chord: f64,
 }
 
+/// The aerodynamic tables of an [`AeroData`] whose axes are shared
+/// ([`AeroData::shared_axes`]), interleaved so that one bracket per query reads every table
+/// of a group from adjacent memory. Each lane is interpolated exactly as its table would be:
+/// the values are bit-identical to [`AeroData::coefficients`]. Built once (by the simulator,
+/// whose airframe cannot change).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct PackedAero {
+    alpha: super::table::Axis,
+    beta: super::table::Axis,
+    abs_beta: super::table::Axis,
+    el: super::table::Axis,
+    /// Per α breakpoint: cxq, cyr, cyp, czq, clr, clp, cmq, cnr, cnp, cz0.
+    a1: Vec<[f64; 10]>,
+    /// Per (β, α), row-major: dlda, dldr, dnda, dndr.
+    ba: Vec<[f64; 4]>,
+    /// Per (|β|, α): cl, cn.
+    aba: Vec<[f64; 2]>,
+    /// Per (elevator, α): cx, cm.
+    ea: Vec<[f64; 2]>,
+}
+
+impl PackedAero {
+    /// The packed tables, when every table shares its query's axis.
+    pub(crate) fn new(a: &AeroData) -> Option<Self> {
+        if !a.shared_axes() {
+            return None;
+        }
+        let d = &a.damping;
+        let one = [&d.cxq, &d.cyr, &d.cyp, &d.czq, &d.clr, &d.clp, &d.cmq, &d.cnr, &d.cnp, &a.cz0];
+        let a1 = (0..a.cx.cols.len).map(|i| std::array::from_fn(|j| one[j].values[i])).collect();
+        fn pack<const N: usize>(t: [&Table2; N]) -> Vec<[f64; N]> {
+            (0..t[0].values.len()).map(|i| std::array::from_fn(|j| t[j].values[i])).collect()
+        }
+        let packed = PackedAero {
+            alpha: a.cx.cols,
+            beta: a.dlda.rows,
+            abs_beta: a.cl.rows,
+            el: a.cx.rows,
+            a1,
+            ba: pack([&a.dlda, &a.dldr, &a.dnda, &a.dndr]),
+            aba: pack([&a.cl, &a.cn]),
+            ea: pack([&a.cx, &a.cm]),
+        };
+        let complete = [&a.dlda, &a.dldr, &a.dnda, &a.dndr, &a.cl, &a.cn, &a.cx, &a.cm]
+            .iter()
+            .all(|t| t.values.len() == t.rows.len * t.cols.len)
+            && one.iter().all(|t| t.values.len() == t.axis.len);
+        complete.then_some(packed)
+    }
+
+    #[inline(always)]
+    fn lerp1<const N: usize>(v: &[[f64; N]], b: &Bracket) -> [f64; N] {
+        let (t, l) = (&v[b.k], &v[b.l]);
+        std::array::from_fn(|i| t[i] + b.w * (l[i] - t[i]))
+    }
+
+    /// Table2::eval_at, lane by lane.
+    #[inline(always)]
+    fn lerp2<const N: usize>(v: &[[f64; N]], ncols: usize, r: &Bracket, c: &Bracket) -> [f64; N] {
+        let (t, u) = (&v[r.k * ncols + c.k], &v[r.k * ncols + c.l]);
+        let (tl, ul) = (&v[r.l * ncols + c.k], &v[r.l * ncols + c.l]);
+        std::array::from_fn(|i| {
+            let vv = t[i] + r.w * (tl[i] - t[i]);
+            let ww = u[i] + r.w * (ul[i] - u[i]);
+            vv + (ww - vv) * c.w
+        })
+    }
+}
+
+/// The table values one build-up reads.
+struct TableValues {
+    a1: [f64; 10],
+    /// dlda, dldr, dnda, dndr.
+    ba: [f64; 4],
+    /// cl, cn at |β| (before the odd sign).
+    aba: [f64; 2],
+    /// cx, cm.
+    ea: [f64; 2],
+}
+
 /// Total body-axis coefficients (damping and c.g. transfer included).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[allow(missing_docs)]
@@ -137,7 +217,7 @@ impl AeroData {
         xcg_ref_chord: f64,
         scale: &AeroScale,
     ) -> AeroCoefficients {
-        self.coefficients_with(input, span_m, chord_m, xcg_ref_chord, scale, false)
+        self.coefficients_with(input, span_m, chord_m, xcg_ref_chord, scale, None)
     }
 
     /// Whether every table shares its breakpoints with the reference of its query: α with
@@ -155,8 +235,8 @@ impl AeroData {
             && self.cm.rows.identical(&self.cx.rows)
     }
 
-    /// [`AeroData::coefficients`], bit for bit; `shared` must be [`AeroData::shared_axes`]
-    /// (or false, which checks each table's axes).
+    /// [`AeroData::coefficients`], bit for bit; `packed` must be `PackedAero::new(self)` (or
+    /// `None`, which reads and checks each table).
     pub(crate) fn coefficients_with(
         &self,
         input: &AeroInput,
@@ -164,9 +244,8 @@ impl AeroData {
         chord_m: f64,
         xcg_ref_chord: f64,
         scale: &AeroScale,
-        shared: bool,
+        packed: Option<&PackedAero>,
     ) -> AeroCoefficients {
-        debug_assert!(!shared || self.shared_axes());
         let a = input.alpha_rad.to_degrees();
         let b = input.beta_rad.to_degrees();
         let el = input.elevator_rad.to_degrees();
@@ -174,21 +253,40 @@ impl AeroData {
         let drdr = input.rudder_rad.to_degrees() / self.rudder_norm_deg;
         let d = &self.damping;
 
-        // Each query is bracketed once per distinct axis (the tables of a file usually share
-        // their α, β and elevator breakpoints); a table on another axis brackets for itself.
-        // The values are bit-identical to evaluating every table on its own.
-        let qa = Query::with_shared(&self.cx.cols, a, shared);
-        let qb = Query::with_shared(&self.dlda.rows, b, shared);
-        let qab = Query::with_shared(&self.cl.rows, b.abs(), shared);
-        let qel = Query::with_shared(&self.cx.rows, el, shared);
-        let odd = |t: &Table2| {
-            let v = t.eval_q(&qab, &qa);
-            if b < 0.0 {
-                -v
-            } else {
-                v
+        let t = match packed {
+            Some(p) => {
+                let (ba, bb) = (p.alpha.bracket(a), p.beta.bracket(b));
+                let (bab, be) = (p.abs_beta.bracket(b.abs()), p.el.bracket(el));
+                let na = p.alpha.len;
+                TableValues {
+                    a1: PackedAero::lerp1(&p.a1, &ba),
+                    ba: PackedAero::lerp2(&p.ba, na, &bb, &ba),
+                    aba: PackedAero::lerp2(&p.aba, na, &bab, &ba),
+                    ea: PackedAero::lerp2(&p.ea, na, &be, &ba),
+                }
+            }
+            None => {
+                // Each query is bracketed once per distinct axis (the tables of a file usually
+                // share their α, β and elevator breakpoints); a table on another axis
+                // brackets for itself. Bit-identical to evaluating every table on its own.
+                let qa = Query::new(&self.cx.cols, a);
+                let qb = Query::new(&self.dlda.rows, b);
+                let qab = Query::new(&self.cl.rows, b.abs());
+                let qel = Query::new(&self.cx.rows, el);
+                let one = [&d.cxq, &d.cyr, &d.cyp, &d.czq, &d.clr, &d.clp, &d.cmq, &d.cnr, &d.cnp, &self.cz0];
+                TableValues {
+                    a1: std::array::from_fn(|i| one[i].eval_q(&qa)),
+                    ba: [&self.dlda, &self.dldr, &self.dnda, &self.dndr].map(|t| t.eval_q(&qb, &qa)),
+                    aba: [&self.cl, &self.cn].map(|t| t.eval_q(&qab, &qa)),
+                    ea: [&self.cx, &self.cm].map(|t| t.eval_q(&qel, &qa)),
+                }
             }
         };
+        let [cxq, cyr, cyp, czq, clr, clp, cmq, cnr, cnp, cz0] = t.a1;
+        let [dlda, dldr, dnda, dndr] = t.ba;
+        let odd = |v: f64| if b < 0.0 { -v } else { v };
+        let (cl_table, cn_table) = (odd(t.aba[0]), odd(t.aba[1]));
+        let [cx_table, cm_table] = t.ea;
 
         let tvt = 0.5 / input.vt_mps;
         let b2v = span_m * tvt;
@@ -198,34 +296,21 @@ impl AeroData {
         // Each coefficient is its full build-up plus (s − 1)·part for a group scale s ≠ 1, so
         // that at s = 1 nothing changes in the last bit.
         let (fs, ms, cs) = (scale.force - 1.0, scale.moment - 1.0, scale.control - 1.0);
-        let (dlda, dldr, dnda, dndr) = (
-            self.dlda.eval_q(&qb, &qa),
-            self.dldr.eval_q(&qb, &qa),
-            self.dnda.eval_q(&qb, &qa),
-            self.dndr.eval_q(&qb, &qa),
-        );
-        let cx = self.cx.eval_q(&qel, &qa) + cq * d.cxq.eval_q(&qa);
+        let cx = cx_table + cq * cxq;
         let cy_ctrl = self.cy_aileron * dail + self.cy_rudder * drdr;
         let mut cy = self.cy_beta_per_deg * b
             + self.cy_aileron * dail
             + self.cy_rudder * drdr
-            + b2v * (d.cyr.eval_q(&qa) * input.r_radps + d.cyp.eval_q(&qa) * input.p_radps);
+            + b2v * (cyr * input.r_radps + cyp * input.p_radps);
         let cz_ctrl = self.cz_elevator * (el / self.cz_elevator_norm_deg);
-        let mut cz = self.cz0.eval_q(&qa) * (1.0 - (b / self.cz_beta_scale_deg).powi(2))
+        let mut cz = cz0 * (1.0 - (b / self.cz_beta_scale_deg).powi(2))
             + self.cz_elevator * (el / self.cz_elevator_norm_deg)
-            + cq * d.czq.eval_q(&qa);
+            + cq * czq;
         let cl_ctrl = dlda * dail + dldr * drdr;
-        let mut cl = odd(&self.cl)
-            + dlda * dail
-            + dldr * drdr
-            + b2v * (d.clr.eval_q(&qa) * input.r_radps + d.clp.eval_q(&qa) * input.p_radps);
-        let cm_table = self.cm.eval_q(&qel, &qa);
-        let mut cm_aero = cm_table + cq * d.cmq.eval_q(&qa);
+        let mut cl = cl_table + dlda * dail + dldr * drdr + b2v * (clr * input.r_radps + clp * input.p_radps);
+        let mut cm_aero = cm_table + cq * cmq;
         let cn_ctrl = dnda * dail + dndr * drdr;
-        let mut cn_aero = odd(&self.cn)
-            + dnda * dail
-            + dndr * drdr
-            + b2v * (d.cnr.eval_q(&qa) * input.r_radps + d.cnp.eval_q(&qa) * input.p_radps);
+        let mut cn_aero = cn_table + dnda * dail + dndr * drdr + b2v * (cnr * input.r_radps + cnp * input.p_radps);
         let mut cx = cx;
         if fs != 0.0 || cs != 0.0 || ms != 0.0 {
             let cm_ctrl = cm_table - self.cm.eval(0.0, a);

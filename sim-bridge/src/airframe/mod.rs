@@ -177,15 +177,14 @@ pub struct Loads {
     pub moment_b_nm: Vector3<f64>,
 }
 
-/// Which table groups of an airframe share their breakpoints ([`Airframe::shared_axes`]),
-/// checked once so that the hot path brackets each query once without comparing axes.
-/// The default (nothing known) checks every table; the numbers are the same either way.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct SharedAxes {
-    /// [`AeroData::shared_axes`].
-    pub aero: bool,
-    /// [`Engine::shared_axes`].
-    pub engine: bool,
+/// What the hot path may assume about an airframe's tables, worked out once
+/// ([`Airframe::table_cache`]) by an owner that keeps the airframe unchanged (the simulator):
+/// the aerodynamic tables interleaved when their axes are shared, and whether the thrust
+/// tables share theirs. The default assumes nothing. The numbers are the same either way.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub(crate) struct TableCache {
+    pub(crate) aero: Option<aero::PackedAero>,
+    pub(crate) engine_shared: bool,
 }
 
 /// An airframe: data plus the derived constants, and the aerodynamic scale of this
@@ -269,18 +268,17 @@ impl Airframe {
         self.atmosphere.air_data(alt_m, vt_mps)
     }
 
-    /// Which of its table groups share their breakpoints (valid while the tables' axes are
-    /// not changed).
-    pub fn shared_axes(&self) -> SharedAxes {
-        SharedAxes { aero: self.aero.shared_axes(), engine: self.engine.shared_axes() }
+    /// The [`TableCache`] of this airframe as it is now.
+    pub(crate) fn table_cache(&self) -> TableCache {
+        TableCache { aero: aero::PackedAero::new(&self.aero), engine_shared: self.engine.shared_axes() }
     }
 
     /// Total aerodynamic coefficients at a state, surfaces and c.g.
     pub fn coefficients(&self, s: &AirState, u: &Surfaces, xcg_chord: f64) -> AeroCoefficients {
-        self.coefficients_with(s, u, xcg_chord, SharedAxes::default())
+        self.coefficients_with(s, u, xcg_chord, &TableCache::default())
     }
 
-    fn coefficients_with(&self, s: &AirState, u: &Surfaces, xcg_chord: f64, axes: SharedAxes) -> AeroCoefficients {
+    fn coefficients_with(&self, s: &AirState, u: &Surfaces, xcg_chord: f64, cache: &TableCache) -> AeroCoefficients {
         let input = AeroInput {
             vt_mps: s.vt_mps,
             alpha_rad: s.alpha_rad,
@@ -294,25 +292,25 @@ impl Airframe {
             xcg_chord,
         };
         let g = &self.geometry;
-        self.aero.coefficients_with(&input, g.span_m, g.chord_m, g.xcg_ref_chord, &self.aero_scale, axes.aero)
+        self.aero.coefficients_with(&input, g.span_m, g.chord_m, g.xcg_ref_chord, &self.aero_scale, cache.aero.as_ref())
     }
 
     /// Aerodynamic and propulsive loads at a state, surfaces and c.g.
     pub fn loads(&self, s: &AirState, u: &Surfaces, xcg_chord: f64) -> Loads {
-        self.loads_with(s, u, xcg_chord, SharedAxes::default())
+        self.loads_with(s, u, xcg_chord, &TableCache::default())
     }
 
-    /// [`Airframe::loads`], bit for bit; `axes` must be [`Airframe::shared_axes`] (or the
-    /// default, which checks every table).
-    pub(crate) fn loads_with(&self, s: &AirState, u: &Surfaces, xcg_chord: f64, axes: SharedAxes) -> Loads {
+    /// [`Airframe::loads`], bit for bit; `cache` must be this airframe's
+    /// [`Airframe::table_cache`] (or the default, which reads and checks every table).
+    pub(crate) fn loads_with(&self, s: &AirState, u: &Surfaces, xcg_chord: f64, cache: &TableCache) -> Loads {
         let air = self.air_data(s.alt_m, s.vt_mps);
-        let c = self.coefficients_with(s, u, xcg_chord, axes);
+        let c = self.coefficients_with(s, u, xcg_chord, cache);
         let g = &self.geometry;
         let qs = air.qbar_pa * g.wing_area_m2;
         Loads {
             air,
             coefficients: c,
-            thrust_n: self.engine.thrust_n_with(s.power_pct, s.alt_m, air.mach, axes.engine),
+            thrust_n: self.engine.thrust_n_with(s.power_pct, s.alt_m, air.mach, cache.engine_shared),
             aero_force_b_n: qs * Vector3::new(c.cx, c.cy, c.cz),
             moment_b_nm: Vector3::new(qs * g.span_m * c.cl, qs * g.chord_m * c.cm, qs * g.span_m * c.cn),
         }
@@ -347,6 +345,54 @@ impl Airframe {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_table_cache_gives_the_same_loads_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let a = Airframe::f16();
+        let cache = a.table_cache();
+        assert!(cache.aero.is_some() && cache.engine_shared, "the F-16's tables share their axes");
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        for _ in 0..2000 {
+            // inside and outside the grids (extrapolation), both signs of beta
+            let s = AirState {
+                vt_mps: rng.random_range(60.0..400.0),
+                alpha_rad: rng.random_range(-25f64..60.0).to_radians(),
+                beta_rad: rng.random_range(-40f64..40.0).to_radians(),
+                phi_rad: 0.0,
+                theta_rad: 0.0,
+                p_radps: rng.random_range(-2.0..2.0),
+                q_radps: rng.random_range(-1.0..1.0),
+                r_radps: rng.random_range(-1.0..1.0),
+                alt_m: rng.random_range(-300.0..16_000.0),
+                power_pct: rng.random_range(0.0..100.0),
+            };
+            let u = Surfaces {
+                aileron_rad: rng.random_range(-30f64..30.0).to_radians(),
+                elevator_rad: rng.random_range(-30f64..30.0).to_radians(),
+                rudder_rad: rng.random_range(-35f64..35.0).to_radians(),
+            };
+            let xcg = rng.random_range(0.2..0.45);
+            assert_eq!(a.loads(&s, &u, xcg), a.loads_with(&s, &u, xcg, &cache), "{s:?} {u:?}");
+        }
+        // a scaled nominal model too
+        let scaled =
+            Airframe::f16().with_aero_scales(AeroScale { overall: 2.0, force: 0.7, moment: 1.3, control: 0.9 });
+        let s = AirState {
+            vt_mps: 200.0,
+            alpha_rad: 0.1,
+            beta_rad: -0.05,
+            phi_rad: 0.0,
+            theta_rad: 0.0,
+            p_radps: 0.1,
+            q_radps: 0.05,
+            r_radps: -0.02,
+            alt_m: 3000.0,
+            power_pct: 40.0,
+        };
+        let u = Surfaces { aileron_rad: 0.02, elevator_rad: -0.03, rudder_rad: 0.01 };
+        assert_eq!(scaled.loads(&s, &u, 0.3), scaled.loads_with(&s, &u, 0.3, &scaled.table_cache()));
+    }
 
     #[test]
     fn inertia_coefficients_match_the_reference_values() {
