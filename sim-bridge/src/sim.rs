@@ -14,7 +14,8 @@ use std::collections::VecDeque;
 
 use nalgebra::{SVector, UnitQuaternion, Vector3};
 
-use crate::airframe::{AirState, Airframe, Surfaces, WindAxes};
+use crate::airframe::wind::Trig;
+use crate::airframe::{AirState, Airframe, Surfaces, TableCache, WindAxes};
 use crate::dynamics::{self, BodyDerivative, BodyState, BookState, ChannelDisturbance, Physics};
 
 /// Numerical integrator of the continuous states.
@@ -322,6 +323,9 @@ fn unpack(x: &Packed) -> (BodyState, Vector3<f64>) {
 #[derive(Debug, Clone)]
 pub struct Simulator {
     airframe: Airframe,
+    /// The airframe's tables as the hot path reads them, built once (the airframe is private:
+    /// it cannot change under the cache).
+    tables: TableCache,
     config: SimConfig,
     substeps: usize,
     delay_frames: usize,
@@ -350,6 +354,7 @@ impl Simulator {
         let substeps = config.validate()?;
         let delay_frames = (config.state_delay_s / config.frame_s).round() as usize;
         let mut sim = Simulator {
+            tables: airframe.table_cache(),
             airframe,
             config,
             substeps,
@@ -413,12 +418,23 @@ impl Simulator {
         Surfaces::from_vector(&surf.component_mul(&self.config.actuators.effectiveness))
     }
 
+    /// The derivative at (`t`, `x`) packed, and as the dynamics gave it.
+    #[inline(always)]
     fn derivative(&self, t: f64, x: &Packed) -> (Packed, BodyDerivative) {
+        self.derivative_with_air(t, x, None)
+    }
+
+    /// [`Simulator::derivative`] given `x`'s air state when the caller has it (`air_state()`
+    /// of the same body: the airframe reads none of the fields that the attitude changes).
+    #[inline(always)]
+    fn derivative_with_air(&self, t: f64, x: &Packed, air: Option<&AirState>) -> (Packed, BodyDerivative) {
         let (body, surf) = unpack(x);
         let surfaces = self.effective(&surf);
         let d = self.config.disturbance.at(t);
-        let dx = dynamics::derivative(
+        let dx = dynamics::derivative_with(
             &self.airframe,
+            &self.tables,
+            air,
             &self.config.physics,
             self.config.xcg_chord,
             &body,
@@ -488,13 +504,14 @@ impl Simulator {
     fn observe_with_derivative(&self) -> (Observation, (f64, Packed, Packed)) {
         let t = self.time_s();
         let x = pack(&self.body, &self.surfaces);
-        let (out, dx) = self.derivative(t, &x);
         let (air, psi) = self.body.air_state_and_psi();
-        let (book_dot, mu_dot) = BookState::rates_at(&self.body, &air, &dx);
+        let (out, dx) = self.derivative_with_air(t, &x, Some(&air));
+        let trig = Trig::new(air.alpha_rad, air.beta_rad, air.phi_rad, air.theta_rad);
+        let (book_dot, mu_dot) = BookState::rates_trig(&self.body, &trig, &dx);
         let surfaces = Surfaces::from_vector(&self.surfaces);
-        let loads = dx
-            .loads
-            .unwrap_or_else(|| self.airframe.loads(&air, &self.effective(&self.surfaces), self.config.xcg_chord));
+        let loads = dx.loads.unwrap_or_else(|| {
+            self.airframe.loads_with(&air, &self.effective(&self.surfaces), self.config.xcg_chord, &self.tables)
+        });
         let mut force = Vector3::zeros();
         if self.config.physics.aerodynamics {
             force += loads.aero_force_b_n;
@@ -508,7 +525,7 @@ impl Simulator {
             body: self.body,
             air,
             book: BookState::from_air(&self.body, &air, psi),
-            wind: WindAxes::new(&air, &loads),
+            wind: WindAxes::with_trig(&air, &loads, &trig),
             surfaces,
             throttle: self.command.throttle,
             x1_dot: Vector3::new(book_dot.alpha_rad, book_dot.beta_rad, mu_dot),
