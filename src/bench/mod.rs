@@ -267,7 +267,7 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     };
     if opts.runs(Section::Sim) {
         note("simulator and JSBSim");
-        r.sim = Some(sim::measure(&airframe, if q { 20.0 } else { 300.0 }, opts.python.as_deref())?);
+        r.sim = Some(sim::measure(if q { 20.0 } else { 100.0 }, if q { 1 } else { 5 }, opts.python.as_deref())?);
     }
     if opts.runs(Section::Controller) {
         note("controller step");

@@ -2,12 +2,8 @@
 
 use std::path::Path;
 use std::process::{Command as Process, Stdio};
-use std::time::Instant;
 
 use serde::Serialize;
-use sim_bridge::airframe::Airframe;
-use sim_bridge::sim::{SimConfig, Simulator};
-use sim_bridge::trim::{trim, Manoeuvre, TrimRequest};
 
 use super::BenchError;
 
@@ -17,7 +13,8 @@ const JSBSIM_ANCHOR: &str = include_str!("../../scripts/jsbsim_anchor.py");
 /// The simulator against JSBSim.
 #[derive(Debug, Clone, Serialize)]
 pub struct SimFigures {
-    /// Frames/s of trimmed open-loop flight at the default integrator and frame.
+    /// Frames/s of trimmed open-loop flight at the default integrator and frame (the best of the
+    /// same number of runs as JSBSim's).
     pub frames_per_s: f64,
     /// The frame, s.
     pub frame_s: f64,
@@ -31,28 +28,19 @@ pub struct SimFigures {
     pub jsbsim_note: Option<String>,
 }
 
-/// Frames/s of `seconds` of trimmed open-loop flight at the paper's condition.
-fn open_loop(airframe: &Airframe, seconds: f64) -> Result<(f64, f64), BenchError> {
-    let t = trim(
-        airframe,
-        &TrimRequest {
-            speed_mps: sim_bridge::cli::PAPER_SPEED_MPS,
-            altitude_m: sim_bridge::cli::PAPER_ALTITUDE_M,
-            xcg_chord: 0.35,
-            manoeuvre: Manoeuvre::Level,
-        },
-    )
-    .map_err(|e| BenchError::Setup(e.to_string()))?;
-    let config = SimConfig::default();
-    let mut sim = Simulator::new(airframe.clone(), config, t.body_state(), t.command())
-        .map_err(|e| BenchError::Setup(e.to_string()))?;
-    let frames = (seconds / config.frame_s).round() as u64;
-    let c = t.command();
-    let start = Instant::now();
-    for _ in 0..frames {
-        std::hint::black_box(sim.step(&c));
+/// Frames/s of `seconds` of trimmed open-loop flight at the paper's condition (sim-bridge's
+/// own benchmark: default settings, the trim command, every frame a full `Simulator::step`).
+/// The best of `repeats` runs, as the anchor reports JSBSim's.
+fn open_loop(seconds: f64, repeats: u32) -> Result<(f64, f64), BenchError> {
+    let mut best: Option<sim_bridge::bench::OpenLoopReport> = None;
+    for _ in 0..repeats.max(1) {
+        let r = sim_bridge::bench::open_loop(seconds).map_err(|e| BenchError::Setup(e.to_string()))?;
+        if best.is_none_or(|b| r.frames_per_s > b.frames_per_s) {
+            best = Some(r);
+        }
     }
-    Ok((frames as f64 / start.elapsed().as_secs_f64(), config.frame_s))
+    let b = best.ok_or_else(|| BenchError::Setup("no open-loop run".into()))?;
+    Ok((b.frames_per_s, b.frame_s))
 }
 
 fn default_python() -> std::path::PathBuf {
@@ -65,9 +53,13 @@ fn default_python() -> std::path::PathBuf {
 }
 
 /// JSBSim's frames/s and version, or why not.
-fn jsbsim(python: &Path, seconds: f64, frame_s: f64) -> Result<(f64, String), String> {
+fn jsbsim(python: &Path, seconds: f64, frame_s: f64, repeats: u32) -> Result<(f64, String), String> {
+    let frames = ((seconds / frame_s).round() as u64).max(1);
+    if (frame_s - 0.005).abs() > 1e-12 {
+        return Err(format!("the anchor flies 5 ms frames; the simulator's are {frame_s} s"));
+    }
     let out = Process::new(python)
-        .args(["-c", JSBSIM_ANCHOR, "--seconds", &seconds.to_string(), "--dt", &frame_s.to_string()])
+        .args(["-c", JSBSIM_ANCHOR, "--frames", &frames.to_string(), "--repeats", &repeats.to_string()])
         .stdin(Stdio::null())
         .output()
         .map_err(|e| format!("cannot run {}: {e}", python.display()))?;
@@ -84,10 +76,11 @@ fn jsbsim(python: &Path, seconds: f64, frame_s: f64) -> Result<(f64, String), St
 }
 
 /// Both figures; `python` may import `jsbsim` (default: `.venv/bin/python`, else `python3`).
-pub fn measure(airframe: &Airframe, seconds: f64, python: Option<&Path>) -> Result<SimFigures, BenchError> {
-    let (frames_per_s, frame_s) = open_loop(airframe, seconds)?;
+/// `seconds` of flight each, JSBSim's the best of `repeats`.
+pub fn measure(seconds: f64, repeats: u32, python: Option<&Path>) -> Result<SimFigures, BenchError> {
+    let (frames_per_s, frame_s) = open_loop(seconds, repeats)?;
     let python = python.map_or_else(default_python, Path::to_path_buf);
-    let (jsbsim_frames_per_s, jsbsim_version, jsbsim_note) = match jsbsim(&python, seconds, frame_s) {
+    let (jsbsim_frames_per_s, jsbsim_version, jsbsim_note) = match jsbsim(&python, seconds, frame_s, repeats) {
         Ok((f, v)) => (Some(f), Some(v), None),
         Err(e) => (None, None, Some(e)),
     };
