@@ -8,8 +8,9 @@
 //!   aileron doublet +3°/−3° (5–6 s, 6–7 s), a rudder doublet +3°/−3° (9–10 s, 10–11 s) and a
 //!   throttle step +0.15 at 13 s, every step through the 20.2 rad/s actuator lag and its
 //!   60°/s rate limit. Flown at c.g. 0.30: at the paper's 0.35 the open-loop airframe is
-//!   unstable in pitch and the elevator doublet ends in a tumble, where any two integrators
-//!   part ways (so would two compilers) and the comparison says nothing about the step.
+//!   unstable in pitch and the elevator doublet ends in a tumble (measured: the 1 ms and 0.1 ms
+//!   steps end tumbling differently, p thousands of °/s apart), so the comparison would say
+//!   nothing about the step.
 //! - the paper's plant (c.g. 0.35) with its disturbance sin(πt)·[0.05, 0.01, 0.05] on both
 //!   channels, the trim command held: α ±0.8°, β ±0.5°, p ±5°/s, φ and θ drifting.
 //!
