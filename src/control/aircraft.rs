@@ -14,7 +14,7 @@
 //! that the model error Δ actually depends on ([`NnInput`]).
 
 use nalgebra::{SVector, Vector3};
-use sim_bridge::airframe::{AirState, Airframe, Engine, StrictFeedback, Surfaces};
+use sim_bridge::airframe::{AirState, Airframe, Engine, PreparedAirframe, StrictFeedback, Surfaces};
 
 use super::{
     AdaptationConfig, BlockConfig, BlockModel, Cfbs, CfbsConfig, CfbsInput, CfbsStatus, CommandFilterConfig,
@@ -345,7 +345,8 @@ pub struct AircraftStatus {
 #[derive(Debug, Clone)]
 pub struct AircraftController {
     settings: AircraftSettings,
-    nominal: Airframe,
+    /// The nominal model, its tables prepared once for the step.
+    nominal: PreparedAirframe,
     core: Core,
     prefilter: Prefilter<3>,
     trim: TrimPoint,
@@ -421,8 +422,8 @@ impl AircraftController {
             settings,
             // the overall scale from the settings; any per-group scales of `airframe` kept
             nominal: {
-                let mut a = airframe.clone();
-                a.aero_scale.overall = settings.aero_scale;
+                let mut a = PreparedAirframe::new(airframe.clone());
+                a.aero_scale_mut().overall = settings.aero_scale;
                 a
             },
             core,
@@ -465,7 +466,7 @@ impl AircraftController {
 
     /// The nominal model.
     pub fn nominal(&self) -> &Airframe {
-        &self.nominal
+        self.nominal.airframe()
     }
 
     /// The last step's snapshot.
@@ -534,7 +535,7 @@ impl AircraftController {
         self.prefilter.set_tau(SVector::repeat(s.prefilter_tau))?;
         self.prefilter.set_kind(s.prefilter);
         if s.aero_scale != self.settings.aero_scale {
-            self.nominal.aero_scale.overall = s.aero_scale;
+            self.nominal.aero_scale_mut().overall = s.aero_scale;
         }
         self.settings = s;
         Ok(())
@@ -744,7 +745,7 @@ impl AircraftController {
                 }
                 let throttle = (throttle_p + self.airspeed_integral).clamp(0.0, 1.0);
                 if dt_ok && self.initialized {
-                    let e_eng = &self.nominal.engine;
+                    let e_eng = &self.nominal.airframe().engine;
                     self.power_pct = advance_power(e_eng, self.power_pct, throttle, dt);
                 }
                 self.initialized = true;

@@ -187,6 +187,43 @@ pub(crate) struct TableCache {
     pub(crate) engine_shared: bool,
 }
 
+/// An airframe with its tables prepared once ([`Airframe::table_cache`]) for evaluation in a
+/// loop: a controller's nominal model. Every figure is the airframe's own, bit for bit; the
+/// aerodynamic scale may change (it does not enter the prepared tables), the data may not.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PreparedAirframe {
+    airframe: Airframe,
+    cache: TableCache,
+}
+
+impl PreparedAirframe {
+    /// `airframe`, its tables prepared.
+    pub fn new(airframe: Airframe) -> Self {
+        let cache = airframe.table_cache();
+        PreparedAirframe { airframe, cache }
+    }
+
+    /// The airframe.
+    pub fn airframe(&self) -> &Airframe {
+        &self.airframe
+    }
+
+    /// The aerodynamic scales, to change (the prepared tables do not depend on them).
+    pub fn aero_scale_mut(&mut self) -> &mut AeroScale {
+        &mut self.airframe.aero_scale
+    }
+
+    /// [`Airframe::loads`].
+    pub fn loads(&self, s: &AirState, u: &Surfaces, xcg_chord: f64) -> Loads {
+        self.airframe.loads_with(s, u, xcg_chord, &self.cache)
+    }
+
+    /// [`Airframe::strict_feedback`].
+    pub fn strict_feedback(&self, s: &AirState, u: &Surfaces, xcg_chord: f64) -> StrictFeedback {
+        self.airframe.strict_feedback_with(s, u, xcg_chord, &self.cache)
+    }
+}
+
 /// An airframe: data plus the derived constants, and the aerodynamic scale of this
 /// instance (1 for the true aircraft).
 #[derive(Debug, Clone, PartialEq)]
@@ -392,6 +429,10 @@ mod tests {
         };
         let u = Surfaces { aileron_rad: 0.02, elevator_rad: -0.03, rudder_rad: 0.01 };
         assert_eq!(scaled.loads(&s, &u, 0.3), scaled.loads_with(&s, &u, 0.3, &scaled.table_cache()));
+        let mut prepared = PreparedAirframe::new(a.clone());
+        *prepared.aero_scale_mut() = scaled.aero_scale;
+        assert_eq!(prepared.loads(&s, &u, 0.3), scaled.loads(&s, &u, 0.3));
+        assert_eq!(prepared.strict_feedback(&s, &u, 0.3), scaled.strict_feedback(&s, &u, 0.3));
     }
 
     #[test]

@@ -9,7 +9,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::{AirState, Airframe, Surfaces, WindAxes};
+use super::{AirState, Airframe, Surfaces, TableCache, WindAxes};
 
 /// f1, g1, g1⁻¹, f2, g2 at one state (SI, rad).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -58,7 +58,18 @@ impl Airframe {
     /// f1, g1, g1⁻¹, f2, g2 at state `s`, deflections `u` and c.g. `xcg_chord`.
     /// Aerodynamic terms carry this airframe's `aero_scale`.
     pub fn strict_feedback(&self, s: &AirState, u: &Surfaces, xcg_chord: f64) -> StrictFeedback {
-        let loads = self.loads(s, u, xcg_chord);
+        self.strict_feedback_with(s, u, xcg_chord, &TableCache::default())
+    }
+
+    /// [`Airframe::strict_feedback`] with the loads read through `cache` (this airframe's).
+    pub(crate) fn strict_feedback_with(
+        &self,
+        s: &AirState,
+        u: &Surfaces,
+        xcg_chord: f64,
+        cache: &TableCache,
+    ) -> StrictFeedback {
+        let loads = self.loads_with(s, u, xcg_chord, cache);
         let wind = WindAxes::new(s, &loads);
         let m = self.mass.mass_kg;
         let g = self.mass.gravity_mps2;
