@@ -31,6 +31,7 @@ pub mod vehicle;
 
 use std::future::Future;
 use std::net::SocketAddr;
+use std::pin::Pin;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use sim_bridge::scenario::Scenario;
@@ -300,6 +301,9 @@ pub struct Daemon<'a> {
     notices: Notices,
     latency: LatencyHistogram,
     stats: LinkStats,
+    /// The link-timeout timer, armed once and re-armed when it fires early (a state moved the
+    /// deadline): no timer registration per datagram. Made in the runtime, at the first wait.
+    link_timer: Option<Pin<Box<tokio::time::Sleep>>>,
 }
 
 impl std::fmt::Debug for Daemon<'_> {
@@ -331,6 +335,7 @@ impl<'a> Daemon<'a> {
             notices: Notices::default(),
             latency: LatencyHistogram::new(),
             stats: LinkStats::default(),
+            link_timer: None,
         }
     }
 
@@ -385,29 +390,41 @@ impl<'a> Daemon<'a> {
         let telemetry_due = self.gcs.as_ref().and_then(|g| g.stations.service.next_due());
         let gcs = self.gcs.as_mut().map(|g| (&*g.stations.link, &mut g.rx));
         let flush = self.flush;
-        tokio::select! {
-            biased;
-            () = shutdown => Wake::Shutdown,
-            r = socket.recv_from(rx) => Wake::Vehicle(r),
-            (i, r) = async {
-                match gcs {
-                    Some((link, buf)) => link.recv(buf).await,
-                    None => std::future::pending().await,
+        let timer = self.link_timer.get_or_insert_with(|| Box::pin(tokio::time::sleep_until(link_deadline.into())));
+        let mut shutdown = shutdown;
+        let mut gcs = gcs;
+        loop {
+            let gcs = gcs.as_mut().map(|(link, buf)| (&**link, &mut **buf));
+            tokio::select! {
+                biased;
+                () = shutdown.as_mut() => return Wake::Shutdown,
+                r = socket.recv_from(rx) => return Wake::Vehicle(r),
+                (i, r) = async {
+                    match gcs {
+                        Some((link, buf)) => link.recv(buf).await,
+                        None => std::future::pending().await,
+                    }
+                } => return Wake::Gcs(i, r),
+                () = timer.as_mut(), if alive => {
+                    // the timer may be older than the last state: the deadline is the real one
+                    if Instant::now() >= link_deadline {
+                        return Wake::LinkTimeout;
+                    }
+                    timer.as_mut().reset(link_deadline.into());
                 }
-            } => Wake::Gcs(i, r),
-            () = tokio::time::sleep_until(link_deadline.into()), if alive => Wake::LinkTimeout,
-            () = async {
-                match telemetry_due {
-                    Some(t) => tokio::time::sleep_until(t.into()).await,
-                    None => std::future::pending().await,
-                }
-            } => Wake::Telemetry,
-            () = async {
-                match flush {
-                    Some(n) => n.notified().await,
-                    None => std::future::pending().await,
-                }
-            } => Wake::Flush,
+                () = async {
+                    match telemetry_due {
+                        Some(t) => tokio::time::sleep_until(t.into()).await,
+                        None => std::future::pending().await,
+                    }
+                } => return Wake::Telemetry,
+                () = async {
+                    match flush {
+                        Some(n) => n.notified().await,
+                        None => std::future::pending().await,
+                    }
+                } => return Wake::Flush,
+            }
         }
     }
 

@@ -555,6 +555,11 @@ impl Endpoint<'_> {
         on_frame: &mut dyn FnMut(u64, f64),
     ) -> Result<(), HilError> {
         let mut seen = sim.observe();
+        // One resend timer for the whole run, not one per frame (registering a timer costs about
+        // as much as a frame's integration): it fires at or before the frame's resend instant,
+        // which only moves later, and is re-armed to it.
+        let resend = tokio::time::sleep(self.config.resend_after);
+        tokio::pin!(resend);
         loop {
             if self.config.frames.is_some_and(|n| self.stats.frames >= n) {
                 return Ok(());
@@ -574,12 +579,15 @@ impl Endpoint<'_> {
                             break c;
                         }
                     }
-                    () = tokio::time::sleep_until(resend_at) => {
-                        self.follow_rename();
-                        self.send().await;
-                        self.stats.resends += 1;
-                        tracing::debug!(time_usec = t_us, resends = self.stats.resends, "no answer: frame sent again");
-                        resend_at = tokio::time::Instant::now() + self.config.resend_after;
+                    () = resend.as_mut() => {
+                        if tokio::time::Instant::now() >= resend_at {
+                            self.follow_rename();
+                            self.send().await;
+                            self.stats.resends += 1;
+                            tracing::debug!(time_usec = t_us, resends = self.stats.resends, "no answer: frame sent again");
+                            resend_at = tokio::time::Instant::now() + self.config.resend_after;
+                        }
+                        resend.as_mut().reset(resend_at);
                     }
                 }
             };
