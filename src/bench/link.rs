@@ -32,8 +32,9 @@ pub struct LockstepFigures {
     /// Frames/s of the paper scenario flown by the daemon and sim-bridge in lockstep (median
     /// of the repeats).
     pub frames_per_s: f64,
-    /// Round trips/s of a bare UDP ping-pong with the same datagram sizes on the same
-    /// single-thread runtime (no encoding, no simulator, no controller).
+    /// Round trips/s of a bare UDP ping-pong with the same datagram sizes and socket calls
+    /// (`send_to`/`recv_from`, unconnected) on the same single-thread runtime (no encoding, no
+    /// simulator, no controller).
     pub ping_pong_per_s: f64,
     /// `frames_per_s / ping_pong_per_s`.
     pub ratio: f64,
@@ -105,28 +106,30 @@ fn datagram_sizes(scenario: &Scenario, airframe: &Airframe) -> Result<(usize, us
     Ok((out, encode(&h, &answer, &mut buf)))
 }
 
-/// Round trips/s of `n` bare exchanges of `out`-byte datagrams and `back`-byte answers.
+/// Round trips/s of `n` bare exchanges of `out`-byte datagrams and `back`-byte answers, with the
+/// link's own socket calls: unconnected sockets, `send_to` and `recv_from`, the answer sent to
+/// the sender's address (connected sockets would be ~8 % faster here, a transport the link does
+/// not use).
 async fn ping_pong(n: u64, out: usize, back: usize) -> Result<f64, BenchError> {
     let a = UdpSocket::bind("127.0.0.1:0").await?;
     let b = UdpSocket::bind("127.0.0.1:0").await?;
-    a.connect(b.local_addr()?).await?;
-    b.connect(a.local_addr()?).await?;
+    let to_b = b.local_addr()?;
     let ping = vec![0x5au8; out];
     let pong = vec![0xa5u8; back];
     let start = Instant::now();
     let side_a = async {
         let mut rx = vec![0u8; 65_536];
         for _ in 0..n {
-            a.send(&ping).await?;
-            a.recv(&mut rx).await?;
+            a.send_to(&ping, to_b).await?;
+            a.recv_from(&mut rx).await?;
         }
         Ok::<(), std::io::Error>(())
     };
     let side_b = async {
         let mut rx = vec![0u8; 65_536];
         for _ in 0..n {
-            b.recv(&mut rx).await?;
-            b.send(&pong).await?;
+            let (_, from) = b.recv_from(&mut rx).await?;
+            b.send_to(&pong, from).await?;
         }
         Ok::<(), std::io::Error>(())
     };
