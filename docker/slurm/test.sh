@@ -163,7 +163,9 @@ PY
 }
 map_paths() { sed -e "s|^cfbs\$|$cfbs|" -e "s|^/usr/share/cfbs/|$root/|" -e "s|^/data/|$work/k8s/|"; }
 mkdir -p "$work/k8s"
-completions=$(k8s_cmd docker/k8s/campaign-job.yaml 0 | head -n1)
+# sed reads to the end of the output: `head -n1` would exit first and break python's pipe (EPIPE,
+# a failure under pipefail, seen once in CI)
+completions=$(k8s_cmd docker/k8s/campaign-job.yaml 0 | sed -n 1p)
 t3=$(date +%s.%N)
 for ((i = 0; i < completions; i++)); do
   mapfile -t argv < <(k8s_cmd docker/k8s/campaign-job.yaml "$i" | tail -n +2 | map_paths)
