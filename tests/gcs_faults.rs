@@ -40,14 +40,7 @@ fn signed(system_id: u8, msg: &MavMessage, ts: u64) -> Vec<u8> {
 }
 
 fn heartbeat() -> MavMessage {
-    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: 0,
-        mavtype: MavType::MAV_TYPE_GCS,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-        base_mode: MavModeFlag::empty(),
-        system_status: MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
-    })
+    cfbs::link::probe::gcs_heartbeat()
 }
 
 fn param_set(name: &str, value: f32) -> MavMessage {

@@ -13,9 +13,7 @@ use sim_bridge::airframe::Airframe;
 use sim_bridge::hil::{self, HilConfig, Pacing};
 use sim_bridge::scenario::Scenario;
 use sim_bridge::sim::Command;
-use sim_bridge::wire::dialect::{
-    MavAutopilot, MavHeader, MavMessage, MavModeFlag, MavState, MavType, HEARTBEAT_DATA, PARAM_REQUEST_LIST_DATA,
-};
+use sim_bridge::wire::dialect::{MavHeader, MavMessage, PARAM_REQUEST_LIST_DATA};
 use sim_bridge::wire::{
     encode, hil_actuator_controls, hil_sensor, hil_state_quaternion, sim_time_usec, sim_truth, GeoOrigin,
     MAX_FRAME_LEN, SURFACE_SCALE_RAD,
@@ -209,14 +207,7 @@ fn ground_station(
     socket.set_read_timeout(Some(Duration::from_millis(50)))?;
     std::thread::Builder::new().name(format!("bench-gcs-{system_id}")).spawn(move || {
         let header = |seq: u8| MavHeader { system_id: u32::from(system_id), component_id: 190, sequence: seq };
-        let heartbeat = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-            custom_mode: 0,
-            mavtype: MavType::MAV_TYPE_GCS,
-            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-            base_mode: MavModeFlag::empty(),
-            system_status: MavState::MAV_STATE_ACTIVE,
-            mavlink_version: 3,
-        });
+        let heartbeat = crate::link::probe::gcs_heartbeat();
         let list = MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA { target_system: 1, target_component: 1 });
         let mut buf = [0u8; MAX_FRAME_LEN];
         let mut rx = vec![0u8; 65_536];

@@ -50,6 +50,18 @@ const GCS_SYSTEM: u8 = 255;
 const GCS_COMPONENT: u8 = 190;
 const RESEND: Duration = Duration::from_millis(250);
 
+/// The HEARTBEAT a ground station sends (MAV_TYPE_GCS, no autopilot, active).
+pub fn gcs_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
 /// Probes the daemon's ground-station endpoint at `target` until it answers with a HEARTBEAT
 /// or `timeout` passes. With `signing`, the probes are signed (a daemon with a signing key
 /// admits only signed peers).
@@ -64,14 +76,7 @@ pub async fn ping(
     let start = Instant::now();
     let deadline = start + timeout;
     let probes = [
-        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-            custom_mode: 0,
-            mavtype: MavType::MAV_TYPE_GCS,
-            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-            base_mode: MavModeFlag::empty(),
-            system_status: MavState::MAV_STATE_ACTIVE,
-            mavlink_version: 3,
-        }),
+        gcs_heartbeat(),
         MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
             param1: HEARTBEAT_DATA::ID as f32,
             command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
