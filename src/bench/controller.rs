@@ -139,13 +139,7 @@ pub fn measure_controller(
     let s = ctl.settings();
     let mut nets = [*ctl.core().adaptation(0), *ctl.core().adaptation(1)];
     let rbfs = [*ctl.core().rbf(0), *ctl.core().rbf(1)];
-    let input = |m: &Measurement| {
-        SVector::<f64, 3>::new(
-            (m.alpha_rad - 0.5 * (s.alpha_min + s.alpha_max)) / (0.5 * (s.alpha_max - s.alpha_min)),
-            m.beta_rad / s.beta_max,
-            (m.vt_mps - 0.5 * (s.airspeed_min + s.airspeed_max)) / (0.5 * (s.airspeed_max - s.airspeed_min)),
-        )
-    };
+    let input = |m: &Measurement| s.reference.envelope.normalise(m.alpha_rad, m.beta_rad, m.vt_mps);
     let networks = ns_per_call(batches, n, |i| {
         let x = input(&rows[i].0);
         let e = SVector::<f64, 3>::new(rows[i].0.alpha_rad - rows[i].1.alpha_rad, 0.0, 0.0) * 1e-3;
@@ -157,8 +151,8 @@ pub fn measure_controller(
     });
 
     // the prefilter and the command filter, on the recorded commands and rates
-    let tau = SVector::<f64, 3>::repeat(s.prefilter_tau);
-    let mut pre = Prefilter::new(s.prefilter, tau).map_err(|e| BenchError::Setup(e.to_string()))?;
+    let tau = SVector::<f64, 3>::repeat(s.reference.prefilter_tau_s);
+    let mut pre = Prefilter::new(s.reference.prefilter, tau).map_err(|e| BenchError::Setup(e.to_string()))?;
     let mut cf = CommandFilter::new(CommandFilterConfig {
         omega: s.filter_omega,
         zeta: s.filter_zeta,

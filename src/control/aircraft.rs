@@ -16,9 +16,10 @@
 use nalgebra::{SVector, Vector3};
 use sim_bridge::airframe::{AirState, Airframe, Engine, PreparedAirframe, StrictFeedback, Surfaces};
 
+use super::reference::{AirspeedHold, Envelope, Reference, ReferenceOutput, ReferenceSettings};
 use super::{
     AdaptationConfig, BlockConfig, BlockModel, Cfbs, CfbsConfig, CfbsInput, CfbsStatus, CommandFilterConfig,
-    ConfigError, Prefilter, PrefilterKind, Rbf, StepError, UpdateLaw,
+    ConfigError, PrefilterKind, Rbf, StepError, UpdateLaw,
 };
 
 /// RBF nodes per network.
@@ -79,32 +80,16 @@ pub struct AircraftSettings {
     pub filter_rate_cmd_limit: f64,
     /// Command filter rate limit on [p, q, r] commands, rad/s².
     pub filter_accel_limit: f64,
-    /// Reference prefilter order.
-    pub prefilter: PrefilterKind,
-    /// Reference prefilter time constant τ, s.
-    pub prefilter_tau: f64,
+    /// The envelope and the reference prefilter (shared with every baseline).
+    pub reference: ReferenceSettings,
     /// Compensate actuator saturation in ξ2 (u_sat − u).
     pub saturation_compensation: bool,
     /// Aerodynamic scale of the nominal model (2 = the paper's 100 % error).
     pub aero_scale: f64,
     /// Surface limits [δa, δe, δr], rad.
     pub surface_limit: [f64; 3],
-    /// Envelope: α range, rad.
-    pub alpha_min: f64,
-    /// Envelope: α range, rad.
-    pub alpha_max: f64,
-    /// Envelope: |β| limit, rad.
-    pub beta_max: f64,
-    /// Envelope: |μ| limit, rad.
-    pub mu_max: f64,
-    /// Envelope: airspeed range, m/s.
-    pub airspeed_min: f64,
-    /// Envelope: airspeed range, m/s.
-    pub airspeed_max: f64,
-    /// Airspeed hold: proportional gain, throttle per m/s.
-    pub airspeed_kp: f64,
-    /// Airspeed hold: integral gain, throttle per m.
-    pub airspeed_ki: f64,
+    /// The airspeed hold (shared with every baseline).
+    pub airspeed_hold: AirspeedHold,
     /// c.g. the nominal model assumes, fraction of chord.
     pub xcg: f64,
     /// Control-effectiveness estimation: adaptation gain Γθ of θ̂, the per-surface scale on the
@@ -118,6 +103,24 @@ pub struct AircraftSettings {
     pub effectiveness_sigma: f64,
     /// The last block: the paper's backstepping step, or incremental NDI (the `indi` baseline).
     pub inner_loop: InnerLoop,
+    /// The surface actuators the controller assumes: first-order bandwidth, rad/s (0 = none:
+    /// the surfaces are where they were commanded, the paper). With a model, the surfaces it
+    /// predicts drive the nominal f2 and the saturation compensation in ξ2, so the
+    /// compensated error z2 discounts the actuators' lag and rate limiting.
+    pub actuator_bandwidth: f64,
+    /// The assumed actuators' rate limit, deg/s (used with `actuator_bandwidth`).
+    pub actuator_rate_degps: f64,
+    /// The gain-margin monitor (needs the actuator model): a surface whose command swings both
+    /// ways by more than this beyond what the assumed actuator reaches, within
+    /// `oscillation_window_s`, is taken as more effective than the nominal model says, and its
+    /// θ̂ rises; deg (0 = off).
+    pub oscillation_amplitude_deg: f64,
+    /// How fast θ̂ rises per unit of excess amplitude (relative to the threshold), 1/s.
+    pub oscillation_gain: f64,
+    /// The window of the monitor's peak detectors, s.
+    pub oscillation_window_s: f64,
+    /// The time constant of θ̂'s return to 1 once the oscillation has stopped, s.
+    pub oscillation_recovery_s: f64,
 }
 
 /// How the last block turns the filtered rate command into surfaces.
@@ -161,25 +164,27 @@ impl AircraftSettings {
             filter_zeta: 0.8,
             filter_rate_cmd_limit: 90f64.to_radians(),
             filter_accel_limit: 600f64.to_radians(),
-            prefilter: PrefilterKind::FirstOrder,
-            prefilter_tau: 0.5,
+            reference: ReferenceSettings {
+                envelope: Envelope::default(),
+                prefilter: PrefilterKind::FirstOrder,
+                prefilter_tau_s: 0.5,
+            },
             saturation_compensation: false,
             aero_scale: 2.0,
             surface_limit: [25f64.to_radians(); 3],
-            alpha_min: -5f64.to_radians(),
-            alpha_max: 25f64.to_radians(),
-            beta_max: 10f64.to_radians(),
-            mu_max: 80f64.to_radians(),
-            airspeed_min: 120.0,
-            airspeed_max: 320.0,
-            airspeed_kp: 0.05,
-            airspeed_ki: 0.01,
+            airspeed_hold: AirspeedHold::default(),
             xcg: 0.35,
             effectiveness_gain: 0.0,
             effectiveness_min: 0.3,
             effectiveness_max: 3.0,
             effectiveness_sigma: 0.0,
             inner_loop: InnerLoop::Backstepping,
+            actuator_bandwidth: 0.0,
+            actuator_rate_degps: 60.0,
+            oscillation_amplitude_deg: 0.0,
+            oscillation_gain: 2.0,
+            oscillation_window_s: 0.5,
+            oscillation_recovery_s: 10.0,
         }
     }
 }
@@ -202,8 +207,11 @@ impl AircraftSettings {
             sigma2: 0.01,
             update_law: UpdateLaw::Compensated,
             filter_omega: 80.0,
-            prefilter: PrefilterKind::SecondOrder,
-            prefilter_tau: 0.33,
+            reference: ReferenceSettings {
+                envelope: Envelope::default(),
+                prefilter: PrefilterKind::SecondOrder,
+                prefilter_tau_s: 0.33,
+            },
             saturation_compensation: true,
             aero_scale: 1.0,
             ..AircraftSettings::paper()
@@ -217,17 +225,26 @@ impl Default for AircraftSettings {
     /// paper's one case. README "Robust defaults" gives the search and the figures.
     fn default() -> Self {
         AircraftSettings {
-            // Gains the whole campaign survives: with actuators down to 10 rad/s, 20 ms of
-            // delay and a nominal g2 off by up to 2× either way, the inner loop's real gain
-            // k2·g2/g2n must stay below ~15 rad/s; k1 below the inner loop, α the fastest.
-            k1: [5.0, 3.0, 4.0],
-            k2: [10.0, 12.0, 8.0],
+            // `cfbs tune params/campaigns/tuning.toml` (300 runs, 61 evaluations) from the
+            // previous defaults (k1 = (5, 3, 4), k2 = (10, 12, 8), ω = 40, Γ1 = 0.3) with the
+            // actuator model on: 8 departures → 0 there. A slower outer loop over a faster
+            // inner one (the timescale separation backstepping relies on) survives a nominal
+            // g2 off by 2× either way, 10 rad/s actuators and 20 ms of delay.
+            k1: [2.5, 3.0, 1.682],
+            k2: [20.0, 24.0, 8.0],
             // NN1 learns Δ1 as a function of the flight state (α, β, V normalised to the
-            // envelope, a 2×2×2 grid), at 0.3 of Ξ1 = 10: on tracking-error inputs the
-            // fast network acted as a high-gain integrator and departed with slow actuators.
+            // envelope, a 2×2×2 grid): on tracking-error inputs the fast network acted as a
+            // high-gain integrator and departed with slow actuators.
             nn_input: NnInput::State,
-            nn1_channel_gain: [0.3; 3],
-            filter_omega: 40.0,
+            nn1_channel_gain: [0.6, 0.15, 0.2523],
+            filter_omega: 113.1,
+            // the F-16's actuators (20.2 rad/s, 60°/s) drive f2 and the saturation
+            // compensation, so z2 discounts their lag
+            actuator_bandwidth: 20.2,
+            actuator_rate_degps: 60.0,
+            // the gain-margin monitor: a command swinging ±5° beyond what the actuator reaches
+            // raises θ̂ of that surface (scales its command down) until the swing stops
+            oscillation_amplitude_deg: 5.0,
             // the rest as the paper-tuned preset: NN2 as in the paper, e = z, second-order
             // prefilter τ = 0.33 s, saturation compensation, aero scale 1 (the user's model)
             ..AircraftSettings::paper_tuned()
@@ -265,29 +282,6 @@ pub struct Setpoint {
     pub mu_rad: f64,
     /// Airspeed command, m/s.
     pub airspeed_mps: f64,
-}
-
-impl Setpoint {
-    /// The setpoint clamped to an envelope (α in [alpha_min, alpha_max], |β| ≤ beta_max,
-    /// |μ| ≤ mu_max after wrapping to (−π, π], airspeed in [v_min, v_max]): ([α, β, μ], V, and
-    /// whether anything was clamped — wrapping μ alone is not clamping).
-    pub fn clamped(
-        &self,
-        alpha_min: f64,
-        alpha_max: f64,
-        beta_max: f64,
-        mu_max: f64,
-        v_min: f64,
-        v_max: f64,
-    ) -> (Vector3<f64>, f64, bool) {
-        let a = self.alpha_rad.clamp(alpha_min, alpha_max);
-        let b = self.beta_rad.clamp(-beta_max, beta_max);
-        let mu = super::wrap_pi(self.mu_rad);
-        let m = mu.clamp(-mu_max, mu_max);
-        let v = self.airspeed_mps.clamp(v_min, v_max);
-        let clamped = a != self.alpha_rad || b != self.beta_rad || m != mu || v != self.airspeed_mps;
-        (Vector3::new(a, b, m), v, clamped)
-    }
 }
 
 /// The trim the controller falls back to.
@@ -348,9 +342,14 @@ pub struct AircraftController {
     /// The nominal model, its tables prepared once for the step.
     nominal: PreparedAirframe,
     core: Core,
-    prefilter: Prefilter<3>,
+    reference: Reference,
     trim: TrimPoint,
     u_applied: Vector3<f64>,
+    /// The surfaces the assumed actuators reach (= `u_applied` without an actuator model), rad.
+    u_surface: Vector3<f64>,
+    /// The gain-margin monitor's peak detectors of u_applied − u_surface, above and below, rad.
+    oscillation_peaks: [Vector3<f64>; 2],
+    /// The airspeed hold's integral, throttle.
     airspeed_integral: f64,
     /// The nominal model's engine power (it sees only its own throttle commands), %.
     power_pct: f64,
@@ -360,8 +359,6 @@ pub struct AircraftController {
     last_g2: Option<(nalgebra::Matrix3<f64>, Vector3<f64>)>,
     /// INDI: the filtered body rates and surfaces, and the filtered rates of the last step.
     indi: Option<IndiState>,
-    /// The airspeed command in force (NaN before the first step).
-    last_airspeed_cmd: f64,
     initialized: bool,
     status: AircraftStatus,
 }
@@ -416,7 +413,8 @@ impl AircraftController {
         core.set_channel_gain(0, Vector3::from(settings.nn1_channel_gain))?;
         core.set_channel_sigma(0, Vector3::from(settings.nn1_channel_sigma))?;
         core.set_channel_gain(1, Vector3::from(settings.nn2_channel_gain))?;
-        let prefilter = Prefilter::new(settings.prefilter, SVector::repeat(settings.prefilter_tau))?;
+        settings.airspeed_hold.validate()?;
+        let reference = Reference::new(settings.reference)?;
         let power_pct = airframe.engine.gearing_pct(trim.throttle);
         Ok(AircraftController {
             settings,
@@ -427,15 +425,16 @@ impl AircraftController {
                 a
             },
             core,
-            prefilter,
+            reference,
             trim,
             u_applied: trim.surfaces.to_vector(),
+            u_surface: trim.surfaces.to_vector(),
+            oscillation_peaks: [Vector3::zeros(); 2],
             airspeed_integral: 0.0,
             power_pct,
             theta: Vector3::repeat(1.0),
             last_g2: None,
             indi: None,
-            last_airspeed_cmd: f64::NAN,
             initialized: false,
             status: AircraftStatus {
                 core: CfbsStatus::default(),
@@ -490,7 +489,8 @@ impl AircraftController {
     pub fn set_settings(&mut self, s: AircraftSettings) -> Result<(), ConfigError> {
         // Validate everything first: nothing is half-applied.
         let cfg = core_config(&s)?;
-        Prefilter::<3>::new(s.prefilter, SVector::repeat(s.prefilter_tau))?;
+        s.reference.validate()?;
+        s.airspeed_hold.validate()?;
         if !(s.aero_scale.is_finite() && s.aero_scale > 0.0) {
             return Err(ConfigError::NonPositive { what: "aero_scale", value: s.aero_scale });
         }
@@ -532,31 +532,12 @@ impl AircraftController {
             self.core.set_update_law(s.update_law);
             self.core.set_saturation_compensation(s.saturation_compensation);
         }
-        self.prefilter.set_tau(SVector::repeat(s.prefilter_tau))?;
-        self.prefilter.set_kind(s.prefilter);
+        self.reference.set_settings(s.reference)?;
         if s.aero_scale != self.settings.aero_scale {
             self.nominal.aero_scale_mut().overall = s.aero_scale;
         }
         self.settings = s;
         Ok(())
-    }
-
-    /// The setpoint clamped to the envelope; a non-finite channel keeps the last command (a
-    /// NaN must never reach the throttle or the surfaces, nor reset the learnt weights).
-    fn clamp_setpoint(&self, sp: &Setpoint, vt_mps: f64) -> (Vector3<f64>, f64, bool) {
-        let s = &self.settings;
-        let last = &self.status.command;
-        let keep = |v: f64, old: f64| if v.is_finite() { v } else { old };
-        let sp = Setpoint {
-            alpha_rad: keep(sp.alpha_rad, last[0]),
-            beta_rad: keep(sp.beta_rad, last[1]),
-            mu_rad: keep(sp.mu_rad, last[2]),
-            airspeed_mps: keep(
-                sp.airspeed_mps,
-                if self.last_airspeed_cmd.is_finite() { self.last_airspeed_cmd } else { vt_mps },
-            ),
-        };
-        sp.clamped(s.alpha_min, s.alpha_max, s.beta_max, s.mu_max, s.airspeed_min, s.airspeed_max)
     }
 
     fn nn_inputs(&self, m: &Measurement, x1: &Vector3<f64>, x2: &Vector3<f64>) -> [SVector<f64, 3>; 2] {
@@ -565,7 +546,7 @@ impl AircraftController {
                 let st = self.core.status();
                 if self.initialized {
                     // x̃ of this step: x1 − yc and x2 − x2c (the filter's current output)
-                    let mut e1 = x1 - self.prefilter.yc();
+                    let mut e1 = x1 - self.reference.yc();
                     e1[2] = super::wrap_pi(e1[2]);
                     [e1, x2 - st.xc[1]]
                 } else {
@@ -573,16 +554,7 @@ impl AircraftController {
                 }
             }
             NnInput::State => {
-                let s = &self.settings;
-                let mid_a = 0.5 * (s.alpha_min + s.alpha_max);
-                let half_a = 0.5 * (s.alpha_max - s.alpha_min);
-                let mid_v = 0.5 * (s.airspeed_min + s.airspeed_max);
-                let half_v = 0.5 * (s.airspeed_max - s.airspeed_min);
-                let z = SVector::<f64, 3>::new(
-                    (m.alpha_rad - mid_a) / half_a,
-                    m.beta_rad / s.beta_max,
-                    (m.vt_mps - mid_v) / half_v,
-                );
+                let z = self.settings.reference.envelope.normalise(m.alpha_rad, m.beta_rad, m.vt_mps);
                 [z, z]
             }
         }
@@ -602,7 +574,7 @@ impl AircraftController {
             alt_m: m.alt_m,
             power_pct: self.power_pct,
         };
-        self.nominal.strict_feedback(&air, &Surfaces::from_vector(&self.u_applied), self.settings.xcg)
+        self.nominal.strict_feedback(&air, &Surfaces::from_vector(&self.u_surface), self.settings.xcg)
     }
 
     fn trim_output(&self) -> AircraftOutput {
@@ -650,6 +622,7 @@ impl AircraftController {
         self.indi = None;
         self.airspeed_integral = 0.0;
         self.theta = Vector3::repeat(1.0);
+        self.oscillation_peaks = [Vector3::zeros(); 2];
         self.last_g2 = None;
         self.initialized = false;
     }
@@ -675,28 +648,68 @@ impl AircraftController {
         }
     }
 
+    /// The gain-margin monitor over the last interval (after the actuators): per surface, the
+    /// peaks above and below of e = u_applied − u_surface decay over the window; their smaller
+    /// one, a, is the amplitude of an oscillation the actuator cannot follow. θ̂ rises while a
+    /// exceeds the threshold a₀ and returns to 1 otherwise:
+    /// θ̂̇ = Γo θ̂ max(0, a − a₀)/a₀ − (θ̂ − 1)/τr, within [1, θmax]. A
+    /// larger θ̂ scales that surface's command down (g2 = g2n diag(θ̂)). Not a Lyapunov law:
+    /// a gain-margin heuristic in the spirit of ArduPilot's slew-rate gain limiter (SMAX), which
+    /// needs oscillation both ways, so a step that the actuators lag does not count.
+    fn monitor_oscillation(&mut self, dt: f64) {
+        let s = &self.settings;
+        if s.oscillation_amplitude_deg == 0.0 || s.actuator_bandwidth == 0.0 {
+            return;
+        }
+        let a0 = s.oscillation_amplitude_deg.to_radians();
+        let decay = (-dt / s.oscillation_window_s).exp();
+        let [up, down] = &mut self.oscillation_peaks;
+        for i in 0..3 {
+            let e = self.u_applied[i] - self.u_surface[i];
+            up[i] = (up[i] * decay).max(e);
+            down[i] = (down[i] * decay).max(-e);
+            let a = up[i].min(down[i]);
+            let th = self.theta[i];
+            let rate = s.oscillation_gain * th * ((a - a0) / a0).max(0.0) - (th - 1.0) / s.oscillation_recovery_s;
+            // never below 1 by its own recovery, never above θmax by its rise (θ̂'s own law, when
+            // on, may have put it outside)
+            let next = (th + rate * dt).clamp(th.min(1.0), s.effectiveness_max.max(th));
+            if next.is_finite() {
+                self.theta[i] = next;
+            }
+        }
+    }
+
+    /// The assumed actuators over the last interval: first order towards the last command,
+    /// at most `actuator_rate`.
+    fn advance_actuators(&mut self, dt: f64) {
+        let s = &self.settings;
+        if s.actuator_bandwidth == 0.0 {
+            return;
+        }
+        let a = 1.0 - (-s.actuator_bandwidth * dt).exp();
+        let max = s.actuator_rate_degps.to_radians() * dt;
+        for i in 0..3 {
+            let step = ((self.u_applied[i] - self.u_surface[i]) * a).clamp(-max, max);
+            self.u_surface[i] += step;
+        }
+    }
+
     /// One control step: `dt` is the time since the previous step (ignored on the first).
     pub fn update(&mut self, m: &Measurement, sp: &Setpoint, dt: f64) -> AircraftOutput {
-        let (cmd, v_cmd, clamped) = self.clamp_setpoint(sp, m.vt_mps);
-        self.last_airspeed_cmd = v_cmd;
         let mu = sim_bridge::airframe::wind::mu(m.alpha_rad, m.beta_rad, m.phi_rad, m.theta_rad);
         let x1 = Vector3::new(m.alpha_rad, m.beta_rad, mu);
         let x2 = m.omega_b_radps;
         let dt_ok = dt.is_finite() && dt > 0.0;
 
-        if !self.initialized {
-            self.prefilter.reset(&x1);
-        }
-        // μ command unwrapped next to the filtered command, so it turns the short way.
-        let mut r = cmd;
-        let yc_prev = *self.prefilter.yc();
-        r[2] = yc_prev[2] + super::wrap_pi(cmd[2] - yc_prev[2]);
-        let (yc, yc_dot) = if self.initialized && dt_ok {
-            self.prefilter.step(&r, dt)
-        } else {
-            (*self.prefilter.yc(), Vector3::zeros())
-        };
+        let advance = (self.initialized && dt_ok).then_some(dt);
+        let ReferenceOutput { command: cmd, airspeed_mps: v_cmd, clamped, yc, yc_dot } =
+            self.reference.step(sp, &x1, m.vt_mps, !self.initialized, advance);
 
+        if self.initialized && dt_ok {
+            self.advance_actuators(dt);
+            self.monitor_oscillation(dt);
+        }
         let model = self.nominal_model(m);
         if self.initialized && dt_ok {
             let z2 = self.core.status().z[1];
@@ -706,7 +719,7 @@ impl AircraftController {
         let g2 = model.g2 * nalgebra::Matrix3::from_diagonal(&self.theta);
         let bm = BlockModel { f: [model.f1, model.f2], g: [model.g1, g2], g_inv: [model.g1_inv, inverse_or_nan(&g2)] };
         let input =
-            CfbsInput { x: [x1, x2], yc, yc_dot, nn_input: self.nn_inputs(m, &x1, &x2), u_applied: self.u_applied };
+            CfbsInput { x: [x1, x2], yc, yc_dot, nn_input: self.nn_inputs(m, &x1, &x2), u_applied: self.u_surface };
         let step_dt = if self.initialized { dt } else { 0.0 };
         let result = self.core.step(step_dt, &bm, &input);
 
@@ -731,19 +744,19 @@ impl AircraftController {
                     sat[i] = us[i] != u[i];
                 }
                 self.u_applied = us;
+                if self.settings.actuator_bandwidth == 0.0 || !self.initialized {
+                    self.u_surface = us;
+                }
                 self.last_g2 = Some((model.g2, us));
                 self.status.u_raw = u;
-                // airspeed hold
-                let e = v_cmd - m.vt_mps;
-                let throttle_p = self.trim.throttle + self.settings.airspeed_kp * e;
-                if dt_ok && self.initialized {
-                    let next = self.airspeed_integral + self.settings.airspeed_ki * e * dt;
-                    // conditional integration: do not wind up against the throttle stops
-                    if (0.0..=1.0).contains(&(throttle_p + next)) {
-                        self.airspeed_integral = next;
-                    }
-                }
-                let throttle = (throttle_p + self.airspeed_integral).clamp(0.0, 1.0);
+                let (throttle, integral) = self.settings.airspeed_hold.throttle(
+                    self.trim.throttle,
+                    v_cmd,
+                    m.vt_mps,
+                    self.airspeed_integral,
+                    advance,
+                );
+                self.airspeed_integral = integral;
                 if dt_ok && self.initialized {
                     let e_eng = &self.nominal.airframe().engine;
                     self.power_pct = advance_power(e_eng, self.power_pct, throttle, dt);
@@ -760,6 +773,7 @@ impl AircraftController {
                 tracing::error!(error = ?e, "non-finite controller output: filters reset, commanding trim");
                 self.reset_filters();
                 self.u_applied = self.trim.surfaces.to_vector();
+                self.u_surface = self.u_applied;
                 self.trim_output()
             }
         };
@@ -795,6 +809,24 @@ fn check_effectiveness(s: &AircraftSettings) -> Result<(), ConfigError> {
             value: s.effectiveness_min,
         });
     }
+    if !(s.actuator_bandwidth.is_finite() && s.actuator_bandwidth >= 0.0) {
+        return Err(ConfigError::NonPositive { what: "actuator model bandwidth", value: s.actuator_bandwidth });
+    }
+    if !(s.actuator_rate_degps.is_finite() && s.actuator_rate_degps > 0.0) {
+        return Err(ConfigError::NonPositive { what: "actuator model rate limit", value: s.actuator_rate_degps });
+    }
+    if !(s.oscillation_amplitude_deg.is_finite() && s.oscillation_amplitude_deg >= 0.0) {
+        return Err(ConfigError::NonPositive { what: "oscillation amplitude", value: s.oscillation_amplitude_deg });
+    }
+    for (what, v) in [
+        ("oscillation gain", s.oscillation_gain),
+        ("oscillation window", s.oscillation_window_s),
+        ("oscillation recovery", s.oscillation_recovery_s),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(ConfigError::NonPositive { what, value: v });
+        }
+    }
     Ok(())
 }
 
@@ -816,18 +848,7 @@ mod tests {
 
     #[test]
     fn a_nan_setpoint_channel_keeps_the_last_command_and_never_reaches_the_throttle() {
-        let a = Airframe::f16();
-        let trim = TrimPoint { surfaces: Surfaces::default(), throttle: 0.14 };
-        let mut c = AircraftController::new(AircraftSettings::default(), &a, trim).expect("controller");
-        let m = Measurement {
-            vt_mps: 238.9,
-            alpha_rad: 0.037,
-            beta_rad: 0.0,
-            phi_rad: 0.0,
-            theta_rad: 0.037,
-            omega_b_radps: Vector3::zeros(),
-            alt_m: 3048.0,
-        };
+        let (mut c, m) = level();
         let first = c.update(&m, &sp(3.0, 0.2, 250.0), 0.005);
         assert!(first.throttle.is_finite());
         let nan = Setpoint { alpha_rad: f64::NAN, beta_rad: 0.0, mu_rad: f64::NAN, airspeed_mps: f64::NAN };
@@ -858,7 +879,8 @@ mod tests {
 
     #[test]
     fn setpoints_are_clamped_to_the_envelope_and_wrapping_mu_is_not_clamping() {
-        let lim = |s: &Setpoint| s.clamped(-5f64.to_radians(), 25f64.to_radians(), 0.2, 1.4, 120.0, 320.0);
+        let env = Envelope { beta_max_rad: 0.2, mu_max_rad: 1.4, ..Envelope::default() };
+        let lim = |s: &Setpoint| env.clamp(s);
         // Inside: nothing clamped, even for μ values that wrapping changes in the last bit.
         for mu_deg in [20.0f64, -20.0, 33.3, -79.9] {
             let (x, v, clamped) = lim(&sp(3.0, mu_deg.to_radians(), 238.9));
@@ -872,5 +894,68 @@ mod tests {
         let (x, v, clamped) = lim(&sp(40.0, 2.0, 400.0));
         assert!(clamped);
         assert_eq!((x[0], x[2], v), (25f64.to_radians(), 1.4, 320.0));
+    }
+
+    fn level() -> (AircraftController, Measurement) {
+        let a = Airframe::f16();
+        let trim = TrimPoint { surfaces: Surfaces::default(), throttle: 0.14 };
+        let c = AircraftController::new(AircraftSettings::default(), &a, trim).expect("controller");
+        let m = Measurement {
+            vt_mps: 238.9,
+            alpha_rad: 0.037,
+            beta_rad: 0.0,
+            phi_rad: 0.0,
+            theta_rad: 0.037,
+            omega_b_radps: Vector3::zeros(),
+            alt_m: 3048.0,
+        };
+        (c, m)
+    }
+
+    #[test]
+    fn the_actuator_model_lags_and_rate_limits_the_commands() {
+        let (mut c, _) = level();
+        c.u_applied = Vector3::new(20f64.to_radians(), -0.01, 0.0);
+        for _ in 0..20 {
+            c.advance_actuators(0.005);
+        }
+        // 0.1 s at 60°/s: 6°, the rate limit, not the 20.2 rad/s lag's 17.3°
+        assert!((c.u_surface[0].to_degrees() - 6.0).abs() < 1e-9, "{}", c.u_surface[0].to_degrees());
+        // a small step follows the first-order lag: 1 − e^(−20.2 · 0.1) of it
+        let lag = 1.0 - (-20.2f64 * 0.005).exp();
+        let expect = -0.01 * (1.0 - (1.0 - lag).powi(20));
+        assert!((c.u_surface[1] - expect).abs() < 1e-12);
+        let off = AircraftSettings { actuator_bandwidth: -1.0, ..AircraftSettings::default() };
+        assert!(AircraftController::new(off, &Airframe::f16(), TrimPoint::default()).is_err());
+    }
+
+    #[test]
+    fn the_gain_margin_monitor_needs_an_oscillation_and_recovers_after_it() {
+        let (mut c, _) = level();
+        let dt = 0.005;
+        let fly = |c: &mut AircraftController, cmd: &dyn Fn(usize) -> f64, steps: usize| {
+            for k in 0..steps {
+                c.u_applied = Vector3::new(0.0, cmd(k), 0.0);
+                c.advance_actuators(dt);
+                c.monitor_oscillation(dt);
+            }
+        };
+        // one large step that the actuator lags: no oscillation, θ̂ stays 1
+        fly(&mut c, &|_| 20f64.to_radians(), 400);
+        assert_eq!(c.effectiveness()[1], 1.0);
+        // ±20° at 2.5 Hz: the rate-limited actuator falls 10°+ behind both ways, θ̂ rises
+        fly(&mut c, &|k| if (k / 40) % 2 == 0 { 20f64.to_radians() } else { -20f64.to_radians() }, 400);
+        let raised = c.effectiveness()[1];
+        assert!(raised > 1.5 && raised <= c.settings().effectiveness_max, "{raised}");
+        assert_eq!((c.effectiveness()[0], c.effectiveness()[2]), (1.0, 1.0));
+        // still: back towards 1 with the 10 s time constant
+        fly(&mut c, &|_| 0.0, 2000);
+        let back = c.effectiveness()[1];
+        assert!(back < raised && (back - 1.0) < (raised - 1.0) * (-8.0f64 / 10.0).exp() * 1.2, "{raised} → {back}");
+        // off: nothing moves
+        let (mut off, _) = level();
+        off.settings.oscillation_amplitude_deg = 0.0;
+        fly(&mut off, &|k| if (k / 40) % 2 == 0 { 0.35 } else { -0.35 }, 400);
+        assert_eq!(off.effectiveness()[1], 1.0);
     }
 }

@@ -10,6 +10,8 @@
 //!   optionally compensating actuator saturation in the last block.
 //! - [`adaptation`]: σ-modified weight update Ŵ̇ = Ξ(ζeᵀ − σŴ) with a Frobenius-norm
 //!   projection (eqs. 5, 8, 13, 17).
+//! - [`reference`]: what every aircraft controller shares: the envelope and prefilter that
+//!   give y_c, ẏ_c from a setpoint, and the airspeed hold.
 //! - [`backstepping`]: the n-block command-filtered adaptive backstepping core
 //!   [`Cfbs`] (eqs. 7, 12, 16), with a non-finite guard.
 //!
@@ -23,6 +25,7 @@ pub mod compensator;
 pub mod pid;
 pub mod prefilter;
 pub mod rbf;
+pub mod reference;
 
 pub use adaptation::{Adaptation, AdaptationConfig, UpdateLaw};
 pub use backstepping::{wrap_pi, BlockConfig, BlockModel, Cfbs, CfbsConfig, CfbsInput, CfbsStatus, StepError};

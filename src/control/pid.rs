@@ -33,7 +33,8 @@ use sim_bridge::airframe::wind::mu as wind_mu;
 use sim_bridge::airframe::Surfaces;
 
 use super::aircraft::{AircraftOutput, AircraftSettings, Measurement, Setpoint, TrimPoint};
-use super::{wrap_pi, ConfigError, Prefilter, PrefilterKind};
+use super::reference::{AirspeedHold, Reference, ReferenceOutput, ReferenceSettings};
+use super::{wrap_pi, ConfigError};
 
 /// The moment sign of a positive deflection of [δa, δe, δr] on this F-16: positive aileron
 /// gives a negative rolling moment, positive (trailing-edge down) elevator a nose-down
@@ -60,26 +61,10 @@ pub struct PidSettings {
     pub integrator_limit: [f64; 3],
     /// Surface limits [δa, δe, δr] (symmetric), rad (> 0).
     pub surface_limit: [f64; 3],
-    /// Reference prefilter order (as the CFBS's).
-    pub prefilter: PrefilterKind,
-    /// Reference prefilter time constant τ, s (as the CFBS's).
-    pub prefilter_tau: f64,
-    /// Envelope: α range, rad.
-    pub alpha_min: f64,
-    /// Envelope: α range, rad.
-    pub alpha_max: f64,
-    /// Envelope: |β| limit, rad.
-    pub beta_max: f64,
-    /// Envelope: |μ| limit, rad.
-    pub mu_max: f64,
-    /// Envelope: airspeed range, m/s.
-    pub airspeed_min: f64,
-    /// Envelope: airspeed range, m/s.
-    pub airspeed_max: f64,
-    /// Airspeed hold: proportional gain, throttle per m/s.
-    pub airspeed_kp: f64,
-    /// Airspeed hold: integral gain, throttle per m.
-    pub airspeed_ki: f64,
+    /// The envelope and reference prefilter (as the CFBS's).
+    pub reference: ReferenceSettings,
+    /// The airspeed hold (as the CFBS's).
+    pub airspeed_hold: AirspeedHold,
 }
 
 impl PidSettings {
@@ -88,16 +73,8 @@ impl PidSettings {
     /// tracks the same y_c within the same limits whatever `--params` says.
     pub fn sharing(mut self, a: &AircraftSettings) -> Self {
         self.surface_limit = a.surface_limit;
-        self.prefilter = a.prefilter;
-        self.prefilter_tau = a.prefilter_tau;
-        self.alpha_min = a.alpha_min;
-        self.alpha_max = a.alpha_max;
-        self.beta_max = a.beta_max;
-        self.mu_max = a.mu_max;
-        self.airspeed_min = a.airspeed_min;
-        self.airspeed_max = a.airspeed_max;
-        self.airspeed_kp = a.airspeed_kp;
-        self.airspeed_ki = a.airspeed_ki;
+        self.reference = a.reference;
+        self.airspeed_hold = a.airspeed_hold;
         self
     }
 
@@ -116,33 +93,25 @@ impl PidSettings {
 }
 
 impl Default for PidSettings {
-    /// The gains found by the former `examples/tune_pid.rs` (cost 0.3345: the mean
-    /// of J over the nominal, 20 ms-delay and rate-gain ×2 flights of its tuning manoeuvre;
-    /// nominal J 0.3259, nominal RMS errors [α, β, μ] = [0.081, 0.079, 0.76]°; see
-    /// `docs/pid-tuning.md`). The rate integrators tuned to zero on that exact,
-    /// disturbance-free plant. Limits as documented on the fields; the prefilter, envelope
-    /// and airspeed hold are [`AircraftSettings::default`]'s, so both controllers track the
-    /// same y_c (tuned with its second-order prefilter, τ = 0.33 s).
+    /// `cfbs tune params/campaigns/tuning.toml --controller pid --budget 61` (300 runs, the
+    /// same campaign, cost and budget as the CFBS's defaults; 55 evaluations, its 9 gains × 3
+    /// rounds) from the gains of the former `examples/tune_pid.rs` (angle P 15, 9.45, 2.64;
+    /// rate P 0.1875, 0.21, 1; FF 0.0315, 0.106875, 0.11664; `docs/pid-tuning.md`): cost 1 →
+    /// 0.395, no departure before or after. The rate integrators are 0 (log-space steps cannot
+    /// leave 0). Limits as documented on the fields; the prefilter, envelope and airspeed
+    /// hold are [`AircraftSettings::default`]'s, so both controllers track the same y_c.
     fn default() -> Self {
         let a = AircraftSettings::default();
         PidSettings {
-            angle_p: [15.0, 9.45, 2.64],
-            rate_p: [0.1875, 0.21, 1.0],
+            angle_p: [10.61, 9.45, 3.1395],
+            rate_p: [0.4460, 0.4995, 1.0],
             rate_i: [0.0, 0.0, 0.0],
-            rate_ff: [0.0315, 0.106875, 0.11664],
+            rate_ff: [0.063, 0.106875, 0.06935],
             rate_sp_limit: [1.5, 0.5, 0.5],
             integrator_limit: [15f64.to_radians(); 3],
             surface_limit: a.surface_limit,
-            prefilter: a.prefilter,
-            prefilter_tau: a.prefilter_tau,
-            alpha_min: a.alpha_min,
-            alpha_max: a.alpha_max,
-            beta_max: a.beta_max,
-            mu_max: a.mu_max,
-            airspeed_min: a.airspeed_min,
-            airspeed_max: a.airspeed_max,
-            airspeed_kp: a.airspeed_kp,
-            airspeed_ki: a.airspeed_ki,
+            reference: a.reference,
+            airspeed_hold: a.airspeed_hold,
         }
     }
 }
@@ -163,14 +132,6 @@ fn check_pos(v: f64, what: &'static str) -> Result<(), ConfigError> {
     }
 }
 
-fn check_finite(v: f64, what: &'static str) -> Result<(), ConfigError> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(ConfigError::NonFinite { what })
-    }
-}
-
 impl PidSettings {
     /// Checks every setting.
     ///
@@ -188,17 +149,8 @@ impl PidSettings {
             check_pos(self.rate_sp_limit[i], "pid rate_sp_limit")?;
             check_pos(self.surface_limit[i], "pid surface_limit")?;
         }
-        check_pos(self.prefilter_tau, "pid prefilter_tau")?;
-        check_finite(self.alpha_min, "pid alpha_min")?;
-        check_finite(self.alpha_max, "pid alpha_max")?;
-        check_pos(self.alpha_max - self.alpha_min, "pid alpha_max - alpha_min")?;
-        check_pos(self.beta_max, "pid beta_max")?;
-        check_pos(self.mu_max, "pid mu_max")?;
-        check_pos(self.airspeed_min, "pid airspeed_min")?;
-        check_pos(self.airspeed_max - self.airspeed_min, "pid airspeed_max - airspeed_min")?;
-        check_nonneg(self.airspeed_kp, "pid airspeed_kp")?;
-        check_nonneg(self.airspeed_ki, "pid airspeed_ki")?;
-        Ok(())
+        self.reference.validate()?;
+        self.airspeed_hold.validate()
     }
 }
 
@@ -240,7 +192,7 @@ pub struct PidStatus {
 pub struct PidController {
     settings: PidSettings,
     trim: TrimPoint,
-    prefilter: Prefilter<3>,
+    reference: Reference,
     integrator: Vector3<f64>,
     airspeed_integral: f64,
     initialized: bool,
@@ -255,12 +207,12 @@ impl PidController {
     /// [`PidSettings::validate`]'s.
     pub fn new(settings: PidSettings, trim: TrimPoint) -> Result<Self, ConfigError> {
         settings.validate()?;
-        let prefilter = Prefilter::new(settings.prefilter, Vector3::repeat(settings.prefilter_tau))?;
+        let reference = Reference::new(settings.reference)?;
         let u0 = trim.surfaces.to_vector();
         Ok(PidController {
             settings,
             trim,
-            prefilter,
+            reference,
             integrator: Vector3::zeros(),
             airspeed_integral: 0.0,
             initialized: false,
@@ -301,8 +253,7 @@ impl PidController {
     /// [`PidSettings::validate`]'s.
     pub fn set_settings(&mut self, s: PidSettings) -> Result<(), ConfigError> {
         s.validate()?;
-        self.prefilter.set_tau(Vector3::repeat(s.prefilter_tau))?;
-        self.prefilter.set_kind(s.prefilter);
+        self.reference.set_settings(s.reference)?;
         for i in 0..3 {
             self.integrator[i] = self.integrator[i].clamp(-s.integrator_limit[i], s.integrator_limit[i]);
         }
@@ -328,11 +279,6 @@ impl PidController {
         self.initialized = false;
     }
 
-    fn clamp_setpoint(&self, sp: &Setpoint) -> (Vector3<f64>, f64, bool) {
-        let s = &self.settings;
-        sp.clamped(s.alpha_min, s.alpha_max, s.beta_max, s.mu_max, s.airspeed_min, s.airspeed_max)
-    }
-
     fn trim_output(&self) -> AircraftOutput {
         AircraftOutput {
             surfaces: self.trim.surfaces,
@@ -345,20 +291,14 @@ impl PidController {
     /// One control step: `dt` is the time since the previous step, s (ignored on the first).
     pub fn update(&mut self, m: &Measurement, sp: &Setpoint, dt: f64) -> AircraftOutput {
         let s = self.settings;
-        let (cmd, v_cmd, clamped) = self.clamp_setpoint(sp);
         let mu = wind_mu(m.alpha_rad, m.beta_rad, m.phi_rad, m.theta_rad);
         let x1 = Vector3::new(m.alpha_rad, m.beta_rad, mu);
         let x2 = m.omega_b_radps;
         let advance = self.initialized && dt.is_finite() && dt > 0.0;
 
-        // 1. reference: μ command unwrapped next to the filtered one, so it turns the short way.
-        if !self.initialized {
-            self.prefilter.reset(&x1);
-        }
-        let mut r = cmd;
-        let yc_prev = *self.prefilter.yc();
-        r[2] = yc_prev[2] + wrap_pi(cmd[2] - yc_prev[2]);
-        let (yc, yc_dot) = if advance { self.prefilter.step(&r, dt) } else { (yc_prev, Vector3::zeros()) };
+        // 1. reference: the envelope and prefilter every controller shares.
+        let ReferenceOutput { command: cmd, airspeed_mps: v_cmd, clamped, yc, yc_dot } =
+            self.reference.step(sp, &x1, m.vt_mps, !self.initialized, advance.then_some(dt));
 
         // 2. outer P loop → wind-axis rate demand → body-rate setpoints (kinematics only).
         let mut e1 = x1 - yc;
@@ -397,20 +337,16 @@ impl PidController {
         }
 
         // 4. airspeed hold (as the CFBS's).
-        let e_v = v_cmd - m.vt_mps;
-        let throttle_p = self.trim.throttle + s.airspeed_kp * e_v;
-        let mut v_int = self.airspeed_integral;
-        if advance {
-            let next = v_int + s.airspeed_ki * e_v * dt;
-            // conditional integration: do not wind up against the throttle stops
-            if (0.0..=1.0).contains(&(throttle_p + next)) {
-                v_int = next;
-            }
-        }
-        let throttle = (throttle_p + v_int).clamp(0.0, 1.0);
+        let (throttle, v_int) = s.airspeed_hold.throttle(
+            self.trim.throttle,
+            v_cmd,
+            m.vt_mps,
+            self.airspeed_integral,
+            advance.then_some(dt),
+        );
 
         // inputs too: a non-finite command on the first step after a reset leaves y_c finite
-        let finite = u.iter().chain(integ.iter()).chain(yc.iter()).chain(r.iter()).all(|x| x.is_finite())
+        let finite = u.iter().chain(integ.iter()).chain(yc.iter()).chain(cmd.iter()).all(|x| x.is_finite())
             && x1.iter().chain(x2.iter()).all(|x| x.is_finite())
             && throttle.is_finite()
             && v_cmd.is_finite()
@@ -562,10 +498,15 @@ mod tests {
         assert_eq!(pid.status().faults, 1);
         assert!(pid.status().output.fault);
 
+        // a non-finite setpoint channel keeps the last command (the shared reference), as the
+        // CFBS's: no fault, and the μ command in force is the last finite one
+        let out = pid.update(&good, &sp, 0.005);
+        assert!(!out.fault);
         let bad_sp = Setpoint { mu_rad: f64::INFINITY, ..sp };
         let out = pid.update(&good, &bad_sp, 0.005);
-        assert!(out.fault && out.surfaces == tp.surfaces);
-        assert_eq!(pid.status().faults, 2);
+        assert!(!out.fault && out.surfaces.to_vector().iter().all(|v| v.is_finite()));
+        assert_eq!(pid.status().command[2], sp.mu_rad);
+        assert_eq!(pid.status().faults, 1);
 
         // finite again: flies on, with finite integrators
         let out = pid.update(&good, &sp, 0.005);
@@ -647,7 +588,8 @@ mod tests {
         m.alpha_rad = 0.0;
         m.theta_rad = 0.0;
         m.phi_rad = 179f64.to_radians();
-        let s = PidSettings { mu_max: std::f64::consts::PI, ..PidSettings::default() };
+        let mut s = PidSettings::default();
+        s.reference.envelope.mu_max_rad = std::f64::consts::PI;
         pid.set_settings(s).expect("settings");
         let sp = Setpoint { mu_rad: -179f64.to_radians(), ..level_setpoint(&t) };
         for _ in 0..600 {
@@ -662,7 +604,11 @@ mod tests {
             PidSettings { angle_p: [-1.0, 1.0, 1.0], ..PidSettings::default() },
             PidSettings { rate_i: [0.0, f64::NAN, 0.0], ..PidSettings::default() },
             PidSettings { surface_limit: [0.0; 3], ..PidSettings::default() },
-            PidSettings { prefilter_tau: 0.0, ..PidSettings::default() },
+            {
+                let mut b = PidSettings::default();
+                b.reference.prefilter_tau_s = 0.0;
+                b
+            },
         ] {
             assert!(matches!(PidController::new(bad, trim_point(&t)), Err(ConfigError::NonPositive { .. })));
             assert!(pid.set_settings(bad).is_err());

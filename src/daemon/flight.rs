@@ -145,6 +145,9 @@ pub fn core_for(
                 };
                 settings.saturation_compensation = false;
                 settings.effectiveness_gain = 0.0;
+                // the gain-margin monitor scales the CFBS's inversion; it made INDI depart
+                // more on the robustness campaign (27 → 35 of 500), so INDI flies without it
+                settings.oscillation_amplitude_deg = 0.0;
             }
             if b == Baseline::ExactModel {
                 settings.aero_scale = 1.0;

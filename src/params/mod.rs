@@ -346,17 +346,24 @@ fn build() -> Vec<ParamDef> {
                 2.0,
                 "",
                 "Reference prefilter order: 1 (paper) or 2 (critically damped)",
-                |s| match s.prefilter {
+                |s| match s.reference.prefilter {
                     PrefilterKind::FirstOrder => 1.0,
                     PrefilterKind::SecondOrder => 2.0,
                 },
-                |s, v| s.prefilter = if v == 1.0 { PrefilterKind::FirstOrder } else { PrefilterKind::SecondOrder }
+                |s, v| s.reference.prefilter =
+                    if v == 1.0 { PrefilterKind::FirstOrder } else { PrefilterKind::SecondOrder }
             ),
             Apply::Live,
         ),
-        p!("CFBS_PF_TAU", 0.01, 5.0, "s", "Reference prefilter time constant tau", |s| s.prefilter_tau, |s, v| s
-            .prefilter_tau =
-            v),
+        p!(
+            "CFBS_PF_TAU",
+            0.01,
+            5.0,
+            "s",
+            "Reference prefilter time constant tau",
+            |s| s.reference.prefilter_tau_s,
+            |s, v| s.reference.prefilter_tau_s = v
+        ),
         choice(
             p!(
                 "CFBS_SAT_COMP",
@@ -423,6 +430,60 @@ fn build() -> Vec<ParamDef> {
             |s| s.effectiveness_sigma,
             |s, v| s.effectiveness_sigma = v
         ),
+        p!(
+            "SURF_ACT_BW",
+            0.0,
+            200.0,
+            "rad/s",
+            "Actuator bandwidth the controller assumes (0 = none: surfaces where commanded)",
+            |s| s.actuator_bandwidth,
+            |s, v| s.actuator_bandwidth = v
+        ),
+        p!(
+            "SURF_ACT_RATE",
+            1.0,
+            1000.0,
+            "deg/s",
+            "Actuator rate limit the controller assumes",
+            |s| s.actuator_rate_degps,
+            |s, v| s.actuator_rate_degps = v
+        ),
+        p!(
+            "CFBS_OSC_AMP",
+            0.0,
+            30.0,
+            "deg",
+            "Gain-margin monitor: command-vs-actuator oscillation amplitude that raises theta (0 = off)",
+            |s| s.oscillation_amplitude_deg,
+            |s, v| s.oscillation_amplitude_deg = v
+        ),
+        p!(
+            "CFBS_OSC_GAIN",
+            0.01,
+            100.0,
+            "1/s",
+            "Gain-margin monitor: rise rate of theta per unit of excess amplitude",
+            |s| s.oscillation_gain,
+            |s, v| s.oscillation_gain = v
+        ),
+        p!(
+            "CFBS_OSC_WIN",
+            0.05,
+            5.0,
+            "s",
+            "Gain-margin monitor: window of the peak detectors",
+            |s| s.oscillation_window_s,
+            |s, v| s.oscillation_window_s = v
+        ),
+        p!(
+            "CFBS_OSC_REC",
+            0.1,
+            1000.0,
+            "s",
+            "Gain-margin monitor: time constant of theta's return to 1",
+            |s| s.oscillation_recovery_s,
+            |s, v| s.oscillation_recovery_s = v
+        ),
         p!("SURF_LIM_AIL", 1.0, 30.0, "deg", "Aileron deflection limit", |s| s.surface_limit[0] / D, |s, v| s
             .surface_limit[0] =
             v * D),
@@ -438,31 +499,62 @@ fn build() -> Vec<ParamDef> {
             0.0,
             "deg",
             "Lowest alpha setpoint accepted (lower ones are clamped)",
-            |s| s.alpha_min / D,
-            |s, v| s.alpha_min = v * D
+            |s| s.reference.envelope.alpha_min_rad / D,
+            |s, v| s.reference.envelope.alpha_min_rad = v * D
         ),
-        p!("ENV_ALPHA_MAX", 1.0, 40.0, "deg", "Highest alpha setpoint accepted", |s| s.alpha_max / D, |s, v| s
-            .alpha_max =
-            v * D),
-        p!("ENV_BETA_MAX", 0.5, 30.0, "deg", "Largest |beta| setpoint accepted", |s| s.beta_max / D, |s, v| s
-            .beta_max =
-            v * D),
-        p!("ENV_MU_MAX", 1.0, 180.0, "deg", "Largest |mu| setpoint accepted", |s| s.mu_max / D, |s, v| s.mu_max =
-            v * D),
-        p!("ENV_VEL_MIN", 50.0, 300.0, "m/s", "Lowest airspeed setpoint accepted", |s| s.airspeed_min, |s, v| s
-            .airspeed_min =
-            v),
-        p!("ENV_VEL_MAX", 100.0, 400.0, "m/s", "Highest airspeed setpoint accepted", |s| s.airspeed_max, |s, v| s
-            .airspeed_max =
-            v),
+        p!(
+            "ENV_ALPHA_MAX",
+            1.0,
+            40.0,
+            "deg",
+            "Highest alpha setpoint accepted",
+            |s| s.reference.envelope.alpha_max_rad / D,
+            |s, v| s.reference.envelope.alpha_max_rad = v * D
+        ),
+        p!(
+            "ENV_BETA_MAX",
+            0.5,
+            30.0,
+            "deg",
+            "Largest |beta| setpoint accepted",
+            |s| s.reference.envelope.beta_max_rad / D,
+            |s, v| s.reference.envelope.beta_max_rad = v * D
+        ),
+        p!(
+            "ENV_MU_MAX",
+            1.0,
+            180.0,
+            "deg",
+            "Largest |mu| setpoint accepted",
+            |s| s.reference.envelope.mu_max_rad / D,
+            |s, v| s.reference.envelope.mu_max_rad = v * D
+        ),
+        p!(
+            "ENV_VEL_MIN",
+            50.0,
+            300.0,
+            "m/s",
+            "Lowest airspeed setpoint accepted",
+            |s| s.reference.envelope.airspeed_min_mps,
+            |s, v| s.reference.envelope.airspeed_min_mps = v
+        ),
+        p!(
+            "ENV_VEL_MAX",
+            100.0,
+            400.0,
+            "m/s",
+            "Highest airspeed setpoint accepted",
+            |s| s.reference.envelope.airspeed_max_mps,
+            |s, v| s.reference.envelope.airspeed_max_mps = v
+        ),
         p!(
             "SPD_KP",
             0.0,
             1.0,
             "1/(m/s)",
             "Airspeed hold: throttle per m/s of airspeed error",
-            |s| s.airspeed_kp,
-            |s, v| s.airspeed_kp = v
+            |s| s.airspeed_hold.kp_per_mps,
+            |s, v| s.airspeed_hold.kp_per_mps = v
         ),
         p!(
             "SPD_KI",
@@ -470,8 +562,8 @@ fn build() -> Vec<ParamDef> {
             1.0,
             "1/m",
             "Airspeed hold: throttle per metre of integrated airspeed error",
-            |s| s.airspeed_ki,
-            |s, v| s.airspeed_ki = v
+            |s| s.airspeed_hold.ki_per_m,
+            |s, v| s.airspeed_hold.ki_per_m = v
         ),
     ]
 }
@@ -623,8 +715,11 @@ pub fn check_consistent(s: &AircraftSettings) -> Result<(), String> {
 /// [`check_consistent`] against a nominal airframe already in memory (the running controller's:
 /// no F-16 data is parsed again).
 pub fn check_consistent_with(s: &AircraftSettings, airframe: &sim_bridge::airframe::Airframe) -> Result<(), String> {
-    if s.airspeed_min >= s.airspeed_max {
-        return Err(format!("ENV_VEL_MIN ({}) must be below ENV_VEL_MAX ({})", s.airspeed_min, s.airspeed_max));
+    if s.reference.envelope.airspeed_min_mps >= s.reference.envelope.airspeed_max_mps {
+        return Err(format!(
+            "ENV_VEL_MIN ({}) must be below ENV_VEL_MAX ({})",
+            s.reference.envelope.airspeed_min_mps, s.reference.envelope.airspeed_max_mps
+        ));
     }
     crate::control::aircraft::AircraftController::new(*s, airframe, Default::default())
         .map(|_| ())
