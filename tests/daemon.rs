@@ -297,6 +297,84 @@ async fn a_pinned_vehicle_peer_is_the_only_sender_answered() {
     assert_eq!((stats.core.foreign, stats.answers), (5, 1), "{stats:?}");
 }
 
+/// The `time_usec` of the next `n` HIL_ACTUATOR_CONTROLS `peer` receives (2 s each at most).
+async fn answer_times(peer: &UdpSocket, n: usize) -> Vec<u64> {
+    use sim_bridge::wire::dialect::MavMessage;
+    let mut buf = [0u8; 512];
+    let mut times = Vec::new();
+    for _ in 0..n {
+        let got = tokio::time::timeout(Duration::from_secs(2), peer.recv(&mut buf)).await;
+        let len = got.expect("an answer in time").expect("recv");
+        let mut stats = sim_bridge::wire::CodecStats::default();
+        sim_bridge::wire::decode_datagram(
+            &buf[..len],
+            &mut |_, m, _| {
+                if let MavMessage::HIL_ACTUATOR_CONTROLS(a) = m {
+                    times.push(a.time_usec);
+                }
+            },
+            &mut stats,
+        );
+    }
+    times
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn lockstep_resends_and_strays_queued_behind_a_state_are_still_read() {
+    // sim-bridge's lockstep sends its next frame only after the answer, so the daemon does not
+    // read its queue empty after answering a fresh state: what was queued behind it must still
+    // be read when the next datagram comes, in order, and a state behind a resend answered.
+    use sim_bridge::wire::dialect::{MavHeader, MavMessage};
+    use sim_bridge::wire::{encode, hil_state_quaternion, sim_truth, GeoOrigin, MAX_FRAME_LEN};
+    let (sim, mut core) = paper_core();
+    let daemon = UdpSocket::bind("127.0.0.1:0").await.expect("daemon");
+    let to = daemon.local_addr().expect("addr");
+    let peer = UdpSocket::bind("127.0.0.1:0").await.expect("peer");
+    let config = LinkConfig::default();
+    let stop = Notify::new();
+    let mut observer = NoObserver;
+    let o = sim.observe();
+    let datagram = |msgs: &[MavMessage]| {
+        let mut out = Vec::new();
+        for (i, m) in msgs.iter().enumerate() {
+            let mut buf = [0u8; MAX_FRAME_LEN];
+            let n = encode(&MavHeader { system_id: 1, component_id: 25, sequence: i as u8 }, m, &mut buf);
+            out.extend_from_slice(&buf[..n]);
+        }
+        out
+    };
+    let state = |k: u64| {
+        let t = 5_000 * k;
+        datagram(&[
+            MavMessage::HIL_STATE_QUATERNION(hil_state_quaternion(&o, t, &GeoOrigin::default())),
+            MavMessage::CFBS_SIM_TRUTH(sim_truth(&o, t, &o, t, true)),
+        ])
+    };
+    let stray = datagram(&[cfbs::link::probe::gcs_heartbeat()]);
+    let driver = async {
+        let mut answers = Vec::new();
+        peer.send_to(&state(1), to).await.expect("send");
+        answers.extend(answer_times(&peer, 1).await);
+        // a resend of state 1 with state 2 right behind it, both queued before the daemon runs
+        peer.send_to(&state(1), to).await.expect("send");
+        peer.send_to(&state(2), to).await.expect("send");
+        answers.extend(answer_times(&peer, 2).await);
+        // a stray behind state 3: read when state 4 comes, before it
+        peer.send_to(&state(3), to).await.expect("send");
+        peer.send_to(&stray, to).await.expect("send");
+        answers.extend(answer_times(&peer, 1).await);
+        peer.send_to(&state(4), to).await.expect("send");
+        answers.extend(answer_times(&peer, 1).await);
+        stop.notify_one();
+        answers
+    };
+    let (stats, answers) =
+        tokio::join!(run_vehicle_link(&daemon, &mut core, &config, None, &mut observer, stop.notified()), driver);
+    let stats = stats.expect("link");
+    assert_eq!(answers, vec![5_000, 5_000, 10_000, 15_000, 20_000]);
+    assert_eq!((stats.datagrams, stats.states, stats.answers, stats.core.repeats), (6, 5, 5, 1), "{stats:?}");
+}
+
 fn ping(args: &[&str]) -> (bool, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_cfbs")).arg("ping").args(args).output().expect("cfbs ping");
     let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));

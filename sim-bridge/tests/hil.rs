@@ -197,6 +197,28 @@ async fn lockstep_flight_equals_an_offline_simulator_bit_for_bit() {
 }
 
 #[tokio::test]
+async fn duplicate_answers_left_queued_are_read_later_as_stale() {
+    // Each frame answered twice: the endpoint flies on the first and does not read the queue
+    // empty before its next frame; the duplicate is read (and counted stale) when the next
+    // answer arrives, so every duplicate but the last frame's is counted.
+    const N: u64 = 50;
+    let (mut sim, trim) = plant();
+    let (stats, _) = fly(
+        &mut sim,
+        trim,
+        |t| lockstep_config(t, N),
+        |_, t| {
+            let a = frame(&MavMessage::HIL_ACTUATOR_CONTROLS(answer(&trim, t, true)), 0);
+            vec![a.clone(), a]
+        },
+        None,
+    )
+    .await;
+    assert_eq!((stats.frames, stats.commands), (N, N), "{stats:?}");
+    assert_eq!(stats.stale_commands, N - 1 + 2 * stats.resends, "{stats:?}");
+}
+
+#[tokio::test]
 async fn a_lost_answer_is_recovered_by_a_resend() {
     let (mut sim, trim) = plant();
     let (stats, seen) = fly(

@@ -34,6 +34,7 @@ use std::net::SocketAddr;
 use std::pin::Pin;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use sim_bridge::hil;
 use sim_bridge::scenario::Scenario;
 use sim_bridge::wire::dialect::{MavHeader, MavMessage, MavSeverity, CFBS_SIM_TRUTH_DATA, HIL_STATE_QUATERNION_DATA};
 use sim_bridge::wire::{decode_frames, encode, encode_signed, CodecStats, Frame, SigningData, MAX_FRAME_LEN};
@@ -507,6 +508,14 @@ impl<'a> Daemon<'a> {
         let (answer, event) = self.core.on_state(&state, lockstep);
         let mut sent = 0;
         if let Some(answer) = answer {
+            // sim-bridge in lockstep sends its next frame only after this answer, as one
+            // datagram: what is queued behind a fresh state is a resend or a stray, so the read
+            // that would find the queue empty is skipped (a PX4 simulator, without the truth
+            // message, may send several datagrams a frame: read until empty).
+            let fresh = !matches!(event, Event::Repeated | Event::Stale { .. });
+            if fresh && truth.as_ref().is_some_and(|t| t.lockstep != 0) {
+                hil::assume_drained(v.socket);
+            }
             let header = MavHeader {
                 system_id: u32::from(self.config.system_id),
                 component_id: self.config.component_id,

@@ -49,6 +49,7 @@ use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
+use tokio::io::Interest;
 use tokio::net::UdpSocket;
 use tokio::sync::Notify;
 
@@ -377,6 +378,23 @@ fn transient(e: &io::Error) -> bool {
     )
 }
 
+/// Tells tokio that `socket` has nothing to read, without the `recvfrom` that would find it
+/// empty: the next receive waits for the next datagram's arrival instead of trying a read first.
+///
+/// tokio keeps a socket readable after a datagram until a read returns `WouldBlock` (epoll is
+/// edge-triggered), so a lockstep pair spends one empty `recvfrom` per side and frame
+/// (≈ 0.4–0.7 µs on this kind of machine). Call this only where causality says the queue holds
+/// nothing that matters before the peer's next datagram: just before sending a message whose
+/// reply is the next thing awaited (a lockstep frame, or the answer to a fresh lockstep state),
+/// every datagram already queued predates it. Such leftovers (a duplicate answer to a resend, a
+/// stray sender) are not lost: each later arrival re-arms readiness, and they are read first
+/// (the queue is FIFO) and handled as before (stale, repeated, foreign), only later. Nothing
+/// new can be missed: the reply that needs reading is caused by the send after the call, so its
+/// arrival is a new epoll event.
+pub fn assume_drained(socket: &UdpSocket) {
+    let _ = socket.try_io(Interest::READABLE, || Err::<(), _>(io::ErrorKind::WouldBlock.into()));
+}
+
 /// Silence from the controller after which its host name is looked up again.
 pub const RENAME_AFTER: Duration = Duration::from_secs(1);
 
@@ -567,6 +585,8 @@ impl Endpoint<'_> {
             let now = sim.truth();
             let t_us = sim_time_usec(now.t_s);
             self.build(&seen, &now);
+            // what is queued now answers earlier frames: no empty read before the answer
+            assume_drained(self.socket);
             self.send().await;
             self.stats.sent += 1;
             let mut resend_at = tokio::time::Instant::now() + self.config.resend_after;
