@@ -77,6 +77,23 @@ pub fn euler_angles(q: &UnitQuaternion<f64>) -> (f64, f64, f64) {
     q.euler_angles()
 }
 
+/// The roll and pitch (φ, θ) of [`euler_angles`], bit for bit, without the heading (one
+/// `atan2` less, for a controller that does not use ψ).
+pub fn roll_pitch(q: &UnitQuaternion<f64>) -> (f64, f64) {
+    // nalgebra's `Rotation3::euler_angles`, its ψ left out
+    let m = q.to_rotation_matrix();
+    let s = m[(2, 0)];
+    if s.abs() < 1.0 {
+        let pitch = -s.asin();
+        let c = pitch.cos();
+        ((m[(2, 1)] / c).atan2(m[(2, 2)] / c), pitch)
+    } else if s <= -1.0 {
+        (m[(0, 1)].atan2(m[(0, 2)]), std::f64::consts::FRAC_PI_2)
+    } else {
+        (-m[(0, 1)].atan2(-m[(0, 2)]), -std::f64::consts::FRAC_PI_2)
+    }
+}
+
 /// The NED-from-body rotation of Euler angles (φ, θ, ψ), rad (3-2-1 sequence).
 pub fn from_euler(phi: f64, theta: f64, psi: f64) -> UnitQuaternion<f64> {
     UnitQuaternion::from_euler_angles(phi, theta, psi)

@@ -328,6 +328,37 @@ fn signed_frames_carry_and_verify_their_signature() {
 }
 
 #[test]
+fn roll_pitch_the_air_angles_and_the_hil_pair_at_once_equal_the_separate_computations() {
+    let mut rng = SmallRng::seed_from_u64(13);
+    let mut qs: Vec<UnitQuaternion<f64>> = (0..20_000)
+        .map(|_| {
+            let r = |rng: &mut SmallRng| rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+            UnitQuaternion::from_euler_angles(r(&mut rng), r(&mut rng) / 2.0, r(&mut rng))
+        })
+        .collect();
+    // pitch ±90° (gimbal lock) and nearly so
+    for theta in [std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2, 1.5707963, -1.5707963] {
+        qs.push(UnitQuaternion::from_euler_angles(0.3, theta, -1.2));
+    }
+    for q in &qs {
+        let (phi, theta, _) = euler_angles(q);
+        assert_eq!(sim_bridge::dynamics::roll_pitch(q), (phi, theta), "{q:?}");
+    }
+    let o = flown_observation();
+    let both = sim_bridge::wire::hil_state_and_sensor(&o, 5_000, &GeoOrigin::default());
+    assert_eq!(both, (hil_state_quaternion(&o, 5_000, &GeoOrigin::default()), hil_sensor(&o, 5_000)));
+    let mut msg = hil_state_quaternion(&o, 5_000, &GeoOrigin::default());
+    for saturated in [false, true] {
+        if saturated {
+            msg.vx = i16::MAX;
+        }
+        let v = vehicle_state(&msg, &GeoOrigin::default()).expect("valid");
+        assert_eq!(v.velocity_saturated, saturated);
+        assert_eq!(v.airspeed_alpha_beta(), (v.airspeed_mps(), v.alpha_rad(), v.beta_rad()));
+    }
+}
+
+#[test]
 fn hil_state_from_the_simulator_decodes_back() {
     let obs = flown_observation();
     let origin = GeoOrigin::default();

@@ -270,6 +270,16 @@ struct Tlog<'a> {
 }
 
 impl Tlog<'_> {
+    /// The wall clock for a record (µs since the Unix epoch); 0 without a tlog, nothing to stamp
+    /// (the clock is not read on the hot path for nothing).
+    fn now_us(&self) -> u64 {
+        if self.writer.is_some() {
+            unix_us()
+        } else {
+            0
+        }
+    }
+
     fn record(&mut self, unix_us: u64, packet: &[u8]) {
         let Some(t) = self.writer.as_deref_mut() else { return };
         if let Err(e) = t.record(unix_us, packet) {
@@ -466,7 +476,7 @@ impl<'a> Daemon<'a> {
             },
             &mut self.stats.codec,
         );
-        let wall_us = unix_us();
+        let wall_us = self.tlog.now_us();
         let locked = v.peer.peer();
         let admitted = match &state {
             Some(_) => v.peer.admit(from),
@@ -537,7 +547,8 @@ impl<'a> Daemon<'a> {
         log_event(&event, state.time_usec, self.core.stats());
         self.tlog.frames(wall_us, &v.rx[..len], &v.frames);
         if sent > 0 {
-            self.tlog.record(unix_us(), &v.tx[..sent]);
+            let t = self.tlog.now_us();
+            self.tlog.record(t, &v.tx[..sent]);
         }
         if let Some(text) = &news {
             info!("{text}");

@@ -35,6 +35,7 @@ use std::net::SocketAddr;
 
 use nalgebra::Vector3;
 use sim_bridge::airframe::Surfaces;
+use sim_bridge::dynamics::roll_pitch;
 use sim_bridge::wire::dialect::{MavSeverity, HIL_ACTUATOR_CONTROLS_DATA, HIL_STATE_QUATERNION_DATA};
 use sim_bridge::wire::{
     hil_actuator_controls, surfaces_from_actuator_controls, vehicle_state, GeoOrigin, WireError, SURFACE_SCALE_RAD,
@@ -89,11 +90,12 @@ impl Flier {
 /// velocity turned into body axes, φ and θ from the quaternion (μ follows inside the controller).
 pub fn measurement(msg: &HIL_STATE_QUATERNION_DATA, origin: &GeoOrigin) -> Result<Measurement, WireError> {
     let v = vehicle_state(msg, origin)?;
-    let (phi, theta, _) = v.euler();
+    let (phi, theta) = roll_pitch(&v.q_ned_from_body);
+    let (vt_mps, alpha_rad, beta_rad) = v.airspeed_alpha_beta();
     Ok(Measurement {
-        vt_mps: v.airspeed_mps(),
-        alpha_rad: v.alpha_rad(),
-        beta_rad: v.beta_rad(),
+        vt_mps,
+        alpha_rad,
+        beta_rad,
         phi_rad: phi,
         theta_rad: theta,
         omega_b_radps: v.omega_b_radps,

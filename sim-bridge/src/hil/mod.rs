@@ -58,8 +58,8 @@ use crate::wire::dialect::{
     MavAutopilot, MavHeader, MavMessage, MavModeFlag, MavState, MavType, HEARTBEAT_DATA, HIL_ACTUATOR_CONTROLS_DATA,
 };
 use crate::wire::{
-    decode_datagram, encode, hil_sensor, hil_state_quaternion, sim_time_usec, sim_truth,
-    surfaces_from_actuator_controls, CodecStats, GeoOrigin, MAX_FRAME_LEN, SURFACE_SCALE_RAD,
+    decode_datagram, encode, hil_state_and_sensor, sim_time_usec, sim_truth, surfaces_from_actuator_controls,
+    CodecStats, GeoOrigin, MAX_FRAME_LEN, SURFACE_SCALE_RAD,
 };
 use lateness::Lateness;
 use ticker::Ticker;
@@ -463,8 +463,9 @@ impl Endpoint<'_> {
         let time_usec = sim_time_usec(now.t_s);
         let lockstep = self.config.pacing == Pacing::Lockstep;
         self.tx.len = 0;
-        self.tx.push(&MavMessage::HIL_STATE_QUATERNION(hil_state_quaternion(sent, time_usec, &self.config.origin)));
-        self.tx.push(&MavMessage::HIL_SENSOR(hil_sensor(sent, time_usec)));
+        let (state, sensor) = hil_state_and_sensor(sent, time_usec, &self.config.origin);
+        self.tx.push(&MavMessage::HIL_STATE_QUATERNION(state));
+        self.tx.push(&MavMessage::HIL_SENSOR(sensor));
         self.tx.push(&MavMessage::CFBS_SIM_TRUTH(sim_truth(now, time_usec, sent, time_usec_of(sent), lockstep)));
         if self.last_heartbeat.is_none_or(|t| t.elapsed() >= HEARTBEAT_PERIOD) {
             self.tx.push(&heartbeat());

@@ -136,15 +136,47 @@ pub fn calibrated_airspeed_mps(qc_pa: f64) -> f64 {
 /// (`ind_airspeed`) and true airspeed cm/s (uint16, saturating), specific force in body
 /// axes mG (int16, saturating).
 pub fn hil_state_quaternion(obs: &Observation, time_usec: u64, origin: &GeoOrigin) -> HIL_STATE_QUATERNION_DATA {
+    state_with(obs, time_usec, origin, &AirData::of(obs))
+}
+
+/// [`hil_state_quaternion`] and [`hil_sensor`] of the same observation (a simulator frame's
+/// pair), the air data (ISA pressure and temperature, Mach, impact pressure) computed once.
+pub fn hil_state_and_sensor(
+    obs: &Observation,
+    time_usec: u64,
+    origin: &GeoOrigin,
+) -> (HIL_STATE_QUATERNION_DATA, HIL_SENSOR_DATA) {
+    let air = AirData::of(obs);
+    (state_with(obs, time_usec, origin, &air), sensor_with(obs, time_usec, &air))
+}
+
+/// What both HIL messages derive from the altitude and the airspeed.
+struct AirData {
+    /// ISA static pressure, Pa.
+    p_pa: f64,
+    /// ISA temperature, K.
+    t_k: f64,
+    /// Impact pressure, Pa.
+    qc_pa: f64,
+}
+
+impl AirData {
+    fn of(obs: &Observation) -> Self {
+        let b = &obs.body;
+        let (p_pa, t_k) = isa_pressure_temperature(b.alt_m());
+        let mach = b.vt_mps() / (GAMMA_AIR * R_AIR * t_k).sqrt();
+        AirData { p_pa, t_k, qc_pa: impact_pressure_pa(p_pa, mach) }
+    }
+}
+
+fn state_with(obs: &Observation, time_usec: u64, origin: &GeoOrigin, air: &AirData) -> HIL_STATE_QUATERNION_DATA {
     let b = &obs.body;
     let q = b.q_ned_from_body.into_inner();
     let (lat, lon) = origin.lat_lon_deg(b.pos_ned_m[0], b.pos_ned_m[1]);
     let alt_m = b.alt_m();
     let v_ned = b.q_ned_from_body.transform_vector(&b.v_body_mps);
     let vt = b.vt_mps();
-    let (p, t) = isa_pressure_temperature(alt_m);
-    let mach = vt / (GAMMA_AIR * R_AIR * t).sqrt();
-    let cas = calibrated_airspeed_mps(impact_pressure_pa(p, mach));
+    let cas = calibrated_airspeed_mps(air.qc_pa);
     let acc_mg = obs.specific_force_b_mps2 * (1000.0 / STANDARD_GRAVITY_MPS2);
     HIL_STATE_QUATERNION_DATA {
         time_usec,
@@ -171,14 +203,17 @@ pub fn hil_state_quaternion(obs: &Observation, time_usec: u64, origin: &GeoOrigi
 /// axes, ISA static pressure and temperature at the altitude, impact pressure as
 /// `diff_pressure` (hPa), `pressure_alt` = the altitude (m). All fields flagged updated.
 pub fn hil_sensor(obs: &Observation, time_usec: u64) -> HIL_SENSOR_DATA {
+    sensor_with(obs, time_usec, &AirData::of(obs))
+}
+
+fn sensor_with(obs: &Observation, time_usec: u64, air: &AirData) -> HIL_SENSOR_DATA {
     let b = &obs.body;
     let f = obs.specific_force_b_mps2;
     let w = b.omega_b_radps;
     let e = EARTH_FIELD_NED_GAUSS;
     let mag_b = b.q_ned_from_body.inverse_transform_vector(&Vector3::new(e[0], e[1], e[2]));
     let alt_m = b.alt_m();
-    let (p, t) = isa_pressure_temperature(alt_m);
-    let mach = b.vt_mps() / (GAMMA_AIR * R_AIR * t).sqrt();
+    let (p, t) = (air.p_pa, air.t_k);
     HIL_SENSOR_DATA {
         time_usec,
         xacc: f[0] as f32,
@@ -191,7 +226,7 @@ pub fn hil_sensor(obs: &Observation, time_usec: u64) -> HIL_SENSOR_DATA {
         ymag: mag_b[1] as f32,
         zmag: mag_b[2] as f32,
         abs_pressure: (p / 100.0) as f32,
-        diff_pressure: (impact_pressure_pa(p, mach) / 100.0) as f32,
+        diff_pressure: (air.qc_pa / 100.0) as f32,
         pressure_alt: alt_m as f32,
         temperature: (t - 273.15) as f32,
         fields_updated: HilSensorUpdatedFlags::from_bits_retain(0x1FFF),
@@ -276,29 +311,33 @@ impl VehicleState {
 
     /// Angle of attack atan2(w, u), rad.
     pub fn alpha_rad(&self) -> f64 {
-        let v = self.v_body_mps();
-        v[2].atan2(v[0])
+        alpha_of(&self.v_body_mps())
     }
 
     /// Sideslip asin(v / |v_b|), rad (0 at rest).
     pub fn beta_rad(&self) -> f64 {
-        let v = self.v_body_mps();
-        let vt = v.norm();
-        if vt > 0.0 {
-            (v[1] / vt).clamp(-1.0, 1.0).asin()
-        } else {
-            0.0
-        }
+        beta_of(&self.v_body_mps())
     }
 
     /// Airspeed, m/s: |v_body| (from the NED velocity, still air), so that α, β and V come from
     /// one vector; both it and the `true_airspeed` field have 1 cm/s resolution. When the
     /// velocity saturated (see `velocity_saturated`), the `true_airspeed` field instead.
     pub fn airspeed_mps(&self) -> f64 {
+        self.airspeed_of(&self.v_body_mps())
+    }
+
+    /// ([`VehicleState::airspeed_mps`], [`VehicleState::alpha_rad`], [`VehicleState::beta_rad`]),
+    /// the same values from one turn of the velocity into body axes.
+    pub fn airspeed_alpha_beta(&self) -> (f64, f64, f64) {
+        let v = self.v_body_mps();
+        (self.airspeed_of(&v), alpha_of(&v), beta_of(&v))
+    }
+
+    fn airspeed_of(&self, v_body: &Vector3<f64>) -> f64 {
         if self.velocity_saturated {
             self.true_airspeed_mps
         } else {
-            self.v_body_mps().norm()
+            v_body.norm()
         }
     }
 
@@ -311,6 +350,19 @@ impl VehicleState {
     pub fn mu_rad(&self) -> f64 {
         let (phi, theta, _) = self.euler();
         wind::mu(self.alpha_rad(), self.beta_rad(), phi, theta)
+    }
+}
+
+fn alpha_of(v_body: &Vector3<f64>) -> f64 {
+    v_body[2].atan2(v_body[0])
+}
+
+fn beta_of(v_body: &Vector3<f64>) -> f64 {
+    let vt = v_body.norm();
+    if vt > 0.0 {
+        (v_body[1] / vt).clamp(-1.0, 1.0).asin()
+    } else {
+        0.0
     }
 }
 

@@ -16,8 +16,8 @@ pub use codec::{
     signature_valid, CodecStats, Frame, MAX_FRAME_LEN,
 };
 pub use hil::{
-    hil_actuator_controls, hil_sensor, hil_state_quaternion, surfaces_from_actuator_controls, vehicle_state, GeoOrigin,
-    VehicleState, SURFACE_SCALE_RAD,
+    hil_actuator_controls, hil_sensor, hil_state_and_sensor, hil_state_quaternion, surfaces_from_actuator_controls,
+    vehicle_state, GeoOrigin, VehicleState, SURFACE_SCALE_RAD,
 };
 pub use mavlink_core::{SigningConfig, SigningData};
 pub use truth::{f32x3, sim_time_usec, sim_truth, vec3};
