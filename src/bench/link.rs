@@ -107,7 +107,10 @@ fn datagram_sizes(scenario: &Scenario, airframe: &Airframe) -> Result<(usize, us
 /// Round trips/s of `n` bare exchanges of `out`-byte datagrams and `back`-byte answers, with the
 /// link's own socket calls: unconnected sockets, `send_to` and `recv_from`, the answer sent to
 /// the sender's address (connected sockets would be ~8 % faster here, a transport the link does
-/// not use).
+/// not use). tokio's `recv_from` reads until a read would block: per round trip 2 `sendto`,
+/// 4 `recvfrom` (2 of them empty) and 2 `epoll_wait`; the lockstep link skips the empty reads
+/// ([`hil::assume_drained`]), 2 `recvfrom` a frame. This anchor is left as the plain tokio
+/// exchange; with the same skip it would be faster.
 async fn ping_pong(n: u64, out: usize, back: usize) -> Result<f64, BenchError> {
     let a = UdpSocket::bind("127.0.0.1:0").await?;
     let b = UdpSocket::bind("127.0.0.1:0").await?;
