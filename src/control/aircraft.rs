@@ -349,6 +349,9 @@ pub struct AircraftController {
     u_surface: Vector3<f64>,
     /// The gain-margin monitor's peak detectors of u_applied − u_surface, above and below, rad.
     oscillation_peaks: [Vector3<f64>; 2],
+    /// (dt, the actuator lag's step 1 − e^(−ωa dt), the peak detectors' decay e^(−dt/T)) of
+    /// the last dt and settings, so a steady dt costs no `exp`.
+    step_factors: (f64, f64, f64),
     /// The airspeed hold's integral, throttle.
     airspeed_integral: f64,
     /// The nominal model's engine power (it sees only its own throttle commands), %.
@@ -430,6 +433,7 @@ impl AircraftController {
             u_applied: trim.surfaces.to_vector(),
             u_surface: trim.surfaces.to_vector(),
             oscillation_peaks: [Vector3::zeros(); 2],
+            step_factors: (f64::NAN, 0.0, 0.0),
             airspeed_integral: 0.0,
             power_pct,
             theta: Vector3::repeat(1.0),
@@ -533,6 +537,7 @@ impl AircraftController {
             self.core.set_saturation_compensation(s.saturation_compensation);
         }
         self.reference.set_settings(s.reference)?;
+        self.step_factors.0 = f64::NAN;
         if s.aero_scale != self.settings.aero_scale {
             self.nominal.aero_scale_mut().overall = s.aero_scale;
         }
@@ -657,12 +662,12 @@ impl AircraftController {
     /// a gain-margin heuristic in the spirit of ArduPilot's slew-rate gain limiter (SMAX), which
     /// needs oscillation both ways, so a step that the actuators lag does not count.
     fn monitor_oscillation(&mut self, dt: f64) {
-        let s = &self.settings;
-        if s.oscillation_amplitude_deg == 0.0 || s.actuator_bandwidth == 0.0 {
+        if self.settings.oscillation_amplitude_deg == 0.0 || self.settings.actuator_bandwidth == 0.0 {
             return;
         }
+        let decay = self.step_factors(dt).1;
+        let s = &self.settings;
         let a0 = s.oscillation_amplitude_deg.to_radians();
-        let decay = (-dt / s.oscillation_window_s).exp();
         let [up, down] = &mut self.oscillation_peaks;
         for i in 0..3 {
             let e = self.u_applied[i] - self.u_surface[i];
@@ -680,15 +685,23 @@ impl AircraftController {
         }
     }
 
+    /// (the actuator lag's step, the monitor's decay) for `dt`, computed when dt changes.
+    fn step_factors(&mut self, dt: f64) -> (f64, f64) {
+        if self.step_factors.0 != dt {
+            let s = &self.settings;
+            self.step_factors = (dt, 1.0 - (-s.actuator_bandwidth * dt).exp(), (-dt / s.oscillation_window_s).exp());
+        }
+        (self.step_factors.1, self.step_factors.2)
+    }
+
     /// The assumed actuators over the last interval: first order towards the last command,
     /// at most `actuator_rate`.
     fn advance_actuators(&mut self, dt: f64) {
-        let s = &self.settings;
-        if s.actuator_bandwidth == 0.0 {
+        if self.settings.actuator_bandwidth == 0.0 {
             return;
         }
-        let a = 1.0 - (-s.actuator_bandwidth * dt).exp();
-        let max = s.actuator_rate_degps.to_radians() * dt;
+        let a = self.step_factors(dt).0;
+        let max = self.settings.actuator_rate_degps.to_radians() * dt;
         for i in 0..3 {
             let step = ((self.u_applied[i] - self.u_surface[i]) * a).clamp(-max, max);
             self.u_surface[i] += step;
