@@ -337,7 +337,8 @@ fn roll_pitch_the_air_angles_and_the_hil_pair_at_once_equal_the_separate_computa
         })
         .collect();
     // pitch ±90° (gimbal lock) and nearly so
-    for theta in [std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2, 1.5707963, -1.5707963] {
+    let near = std::f64::consts::FRAC_PI_2 - 3e-8;
+    for theta in [std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2, near, -near] {
         qs.push(UnitQuaternion::from_euler_angles(0.3, theta, -1.2));
     }
     for q in &qs {
