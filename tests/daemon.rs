@@ -128,7 +128,9 @@ async fn a_real_time_flight_holds_its_frame_rate() {
     assert!(r.link.answers >= 590, "{:?}", r.link);
     assert!(r.sim.trim_fallbacks == 0, "{:?}", r.sim);
     assert!(!r.metrics.diverged);
-    assert!(r.metrics.rms_deg.alpha < 1.0, "{:?}", r.metrics);
+    // flown, not just timed: the robust defaults track the paper case to RMS α 1.30° over
+    // 20 s (README, "The paper's experiment"); 3 s of it stay under 2°
+    assert!(r.metrics.rms_deg.alpha < 2.0, "{:?}", r.metrics);
 }
 
 /// A daemon on its own socket; returns its address, and its stats when `stop` is notified.

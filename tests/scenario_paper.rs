@@ -38,7 +38,9 @@ fn robust_defaults_fly_the_paper_case_and_the_network_helps() {
     let m = fly(s, Baseline::None);
     eprintln!("defaults: {m:?}");
     assert!(!m.diverged);
-    assert!(m.rms_deg.alpha <= 1.0 && m.rms_deg.beta <= 0.15 && m.rms_deg.mu <= 1.5, "{m:?}");
+    // README "The paper's experiment": 1.30° / 0.105° / 0.926° (k1α = 2.5 is set for the
+    // campaign's worst case, not for this one)
+    assert!(m.rms_deg.alpha <= 1.5 && m.rms_deg.beta <= 0.15 && m.rms_deg.mu <= 1.2, "{m:?}");
     let no_nn = fly(s, Baseline::NoNn);
     let gain = 1.0 - m.rms_deg.alpha / no_nn.rms_deg.alpha;
     assert!(gain >= 0.20, "the network lowers RMS alpha by {:.1} % against no-nn", 100.0 * gain);

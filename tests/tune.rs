@@ -82,11 +82,11 @@ fn cfbs_tune_writes_a_file_that_loads_costs_no_more_than_the_start_and_repeats_b
     assert!(last <= start, "{last} > {start}");
     assert_eq!(v["evaluations"], 3, "the start and x2, /2");
     assert_eq!(v["budget"], 3);
-    assert_eq!(v["values"]["CFBS_K2_Q"]["start"], 12.0);
+    assert_eq!(v["values"]["CFBS_K2_Q"]["start"], 24.0);
     for k in ["alpha", "beta", "mu"] {
         assert!(v["final"]["rms_ref_deg"][k]["p95"].as_f64().expect("p95") > 0.0);
     }
-    assert!(err.contains("CFBS_K2_Q = 24") && err.contains("CFBS_K2_Q = 6"), "one line per evaluation: {err}");
+    assert!(err.contains("CFBS_K2_Q = 48") && err.contains("CFBS_K2_Q = 12"), "one line per evaluation: {err}");
 
     let (code, _, err) = cfbs(dir.path(), &["params", "check", "a.toml"]);
     assert_eq!(code, 0, "{err}");
@@ -94,7 +94,7 @@ fn cfbs_tune_writes_a_file_that_loads_costs_no_more_than_the_start_and_repeats_b
     let tuned = v["values"]["CFBS_K2_Q"]["final"].as_f64().expect("final value");
     let s = cfbs::params::load(&dir.path().join("a.toml")).expect("loads");
     assert_eq!(s.k2[1], tuned);
-    for want in ["campaign `tiny`", "fingerprint ", "cost = 100 x departed/runs", "CFBS_K2_Q: 12 -> "] {
+    for want in ["campaign `tiny`", "fingerprint ", "cost = 100 x departed/runs", "CFBS_K2_Q: 24 -> "] {
         assert!(text.contains(want), "header lacks {want:?}:\n{text}");
     }
 
@@ -139,7 +139,7 @@ fn pid_tune_moves_one_gain_and_the_campaign_flies_the_tuned_pid() {
     let v = json(&out);
     assert_eq!(v["controller"], "pid");
     assert!(v["final_cost"].as_f64() <= v["start_cost"].as_f64());
-    assert_eq!(v["values"]["PID_RATE_P_Q"]["start"], 0.21);
+    assert_eq!(v["values"]["PID_RATE_P_Q"]["start"], 0.4995);
     let tuned = v["values"]["PID_RATE_P_Q"]["final"].as_f64().expect("final");
     let path = dir.path().join("tuned.toml");
     let (s, pid) = cfbs::params::load_with_pid(&path).expect("the default --out loads");
@@ -179,7 +179,7 @@ fn pid_tune_moves_one_gain_and_the_campaign_flies_the_tuned_pid() {
     };
     let (base, with) = (run(None, "base"), run(Some("tuned.toml"), "with"));
     assert_eq!(base["controllers"]["cfbs"], with["controllers"]["cfbs"]);
-    if tuned != 0.21 {
+    if tuned != 0.4995 {
         assert_ne!(base["controllers"]["pid"], with["controllers"]["pid"]);
     }
 }
