@@ -329,7 +329,8 @@ fn mavproxy_fetches_every_parameter_over_the_list_sets_one_and_lists_the_empty_m
     let fetched = mp.wait_for(&format!("Saved {n} parameters"), Duration::from_secs(30));
     assert!(fetched.is_some(), "MAVProxy did not fetch {n} parameters:\n{}", shown(&mp.console));
     assert!(mp.console.iter().any(|l| l.contains(&format!("Received {n} parameters")) && !l.contains("ftp")));
-    let parm = std::fs::read_to_string(state.join("mav.parm")).expect("mav.parm");
+    let parm_path = saved_in(&state, &mp.console, &format!("Saved {n} parameters to "));
+    let parm = std::fs::read_to_string(&parm_path).unwrap_or_else(|e| panic!("{parm_path}: {e}"));
     assert_eq!(parm.lines().filter(|l| !l.trim().is_empty()).count(), n);
     // Then console commands: param set (retried by MAVProxy until the echo matches), wp list.
     mp.send("param set CFBS_K1_B 11");
@@ -370,8 +371,13 @@ fn mavproxy_fetches_every_parameter_over_ftp_at_the_first_try_about_a_second_aft
     // `periodic_event(1)`), at the first try: no FTP timeout, no list fallback.
     assert!(took < Duration::from_millis(1500), "{took:?}:\n{}", shown(&console));
     assert!(!console.iter().any(|l| l.contains("timed out")), "{}", shown(&console));
-    // The values came through the packed file: mav.parm has every parameter, the tuned one too.
-    let parm = std::fs::read_to_string(state.join("mav.parm")).expect("mav.parm");
+    // The values came through the packed file: MAVProxy's parameter file has every parameter,
+    // the tuned one too. Its name follows the target MAVProxy held when its 1 s fetch timer
+    // fired: mav.parm for 1:1, mav_0_1.parm when that timer beat the first heartbeat's
+    // target selection (MAVProxy's own race, seen on a loaded CI machine), so the test reads
+    // the path MAVProxy printed.
+    let parm_path = saved_in(&state, &console, &format!("Saved {n} parameters to "));
+    let parm = std::fs::read_to_string(&parm_path).unwrap_or_else(|e| panic!("{parm_path}: {e}"));
     let values: std::collections::HashMap<&str, f64> = parm
         .lines()
         .filter_map(|l| {
@@ -382,7 +388,8 @@ fn mavproxy_fetches_every_parameter_over_ftp_at_the_first_try_about_a_second_aft
     assert_eq!(values.len(), n);
     assert_eq!(values["CFBS_K1_A"], 12.5);
     // The defaults too (param.pck?withdefaults=1): defaults.parm holds the table's defaults.
-    let defaults = std::fs::read_to_string(state.join("defaults.parm")).expect("defaults.parm");
+    let defaults_path = saved_in(&state, &console, &format!("Saved {n} defaults to "));
+    let defaults = std::fs::read_to_string(&defaults_path).unwrap_or_else(|e| panic!("{defaults_path}: {e}"));
     let default_k1 = cfbs::params::find("CFBS_K1_A").expect("K1_A").1.default_value();
     let read = |text: &str, name: &str| {
         text.lines().find_map(|l| l.strip_prefix(name)?.trim().parse::<f64>().ok()).unwrap_or(f64::NAN)
@@ -390,6 +397,21 @@ fn mavproxy_fetches_every_parameter_over_ftp_at_the_first_try_about_a_second_aft
     assert_eq!(read(&defaults, "CFBS_K1_A"), default_k1, "{defaults}");
     assert_ne!(default_k1, 12.5);
     assert!(daemon.stop().0.success());
+}
+
+/// The path MAVProxy printed after `prefix` on its console ("Saved 68 parameters to …").
+fn saved_path(console: &[String], prefix: &str) -> String {
+    console
+        .iter()
+        .find_map(|l| Some(l.split_once(prefix)?.1.trim().to_string()))
+        .unwrap_or_else(|| panic!("no \"{prefix}\" line:\n{}", shown(console)))
+}
+
+/// [`saved_path`], checked to lie in MAVProxy's state directory.
+fn saved_in(state: &Path, console: &[String], prefix: &str) -> String {
+    let path = saved_path(console, prefix);
+    assert!(Path::new(&path).starts_with(state), "{path} is not in {}", state.display());
+    path
 }
 
 /// The MAVProxy console lines that would alarm a user (issue 14).
