@@ -61,8 +61,10 @@ if command -v docker > /dev/null && docker info > /dev/null 2>&1 && docker compo
 else
   engine=podman
   # netavark + aardvark-dns: the network backend whose DNS resolves compose service names
-  # (Debian's podman 4.3 falls back on CNI without them, and CNI has no DNS here).
-  install_missing docker/test.sh podman runc podman-compose netavark aardvark-dns
+  # (Debian's podman 4.3 falls back on CNI without them, and CNI has no DNS here). netavark 1.4
+  # sets up the bridge with iptables and fails "No such file or directory" without it: a
+  # --no-install-recommends install on a machine without iptables (seen on CI) lacks it.
+  install_missing docker/test.sh podman runc podman-compose netavark aardvark-dns iptables
   if [ -z "${CONTAINERS_CONF:-}" ]; then
     # crun refuses hybrid cgroups here; without the ulimits setrlimit fails (NOTES.md).
     cat > "$work/containers.conf" << 'EOF'
