@@ -106,9 +106,11 @@ pub enum Cmd {
     /// Each round tries every parameter at x f and / f (f = 2, then 2^(1/2), 2^(1/4), ...), clamped
     /// to its table range, and keeps the better only if the cost drops. Budget: at most
     /// 1 + 2 x rounds x parameters campaign evaluations, or --budget N. Cost, over the campaign's
-    /// runs flown by the tuned controller only: 100 x departed/runs + mean over alpha, beta, mu of
-    /// (median + p95 of the RMS error against the fixed reference) / (the same at the start); runs
-    /// that could not start count as departed, so the start costs 100 x d0/n + 1. Deterministic.
+    /// runs flown by the tuned controller only (--cost min-max, the default): 100 x departed/runs +
+    /// mean over alpha, beta, mu and over median, p95 and max of the RMS error against the fixed
+    /// reference, each / the same at the start (--cost typical: median + p95 only, as the first
+    /// tunes); runs that could not start count as departed, so the start costs 100 x d0/n + 1.
+    /// Deterministic.
     /// Tune on params/campaigns/tuning.toml, never on the campaign you report.
     Tune {
         /// Campaign file (params/campaigns/tuning.toml).
@@ -134,6 +136,10 @@ pub enum Cmd {
         /// parameters); the search stops when they are spent. Give both controllers the same N.
         #[arg(long, value_name = "N")]
         budget: Option<usize>,
+        /// What the cost weighs: the typical run, the tail and the worst run (min-max), or the
+        /// typical run and the tail only (typical).
+        #[arg(long, value_enum, default_value_t = TuneCost::MinMax)]
+        cost: TuneCost,
         /// The tuned parameter file (loads with --params).
         #[arg(long, default_value = "tuned.toml")]
         out: PathBuf,
@@ -309,6 +315,15 @@ pub enum TuneController {
     Cfbs,
     /// The PID baseline (PID_* gains).
     Pid,
+}
+
+/// `cfbs tune --cost` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TuneCost {
+    /// Median, p95 and max of every channel, each relative to the start.
+    MinMax,
+    /// Median + p95 of every channel, relative to the start.
+    Typical,
 }
 
 /// Ground-station parameter file formats.
@@ -637,8 +652,8 @@ pub fn run(cli: Cli, out: &mut impl Write) -> Result<(), CliError> {
                 }
             }
         }
-        Cmd::Tune { file, params, controller, tune, rounds, jobs, budget, out: path, json } => {
-            cmd_tune(TuneArgs { file, params, controller, tune, rounds, jobs, budget, path, json }, out)?;
+        Cmd::Tune { file, params, controller, tune, rounds, jobs, budget, cost, out: path, json } => {
+            cmd_tune(TuneArgs { file, params, controller, tune, rounds, jobs, budget, cost, path, json }, out)?;
         }
         Cmd::Campaign(CampaignCmd::Show { file, run }) => {
             let c = Campaign::load(&file).map_err(CampaignError::from)?;
@@ -691,6 +706,7 @@ struct TuneArgs {
     rounds: usize,
     jobs: Option<usize>,
     budget: Option<usize>,
+    cost: TuneCost,
     path: PathBuf,
     json: bool,
 }
@@ -734,7 +750,11 @@ fn cmd_tune(a: TuneArgs, out: &mut impl Write) -> Result<(), CliError> {
     let start = Point { settings, pid };
     let tunables = tune::resolve(controller, &a.tune, &start)?;
     let tmp = check_writable(&a.path)?;
-    let opts = TuneOptions { controller, tunables, rounds: a.rounds, jobs, budget: a.budget };
+    let cost = match a.cost {
+        TuneCost::MinMax => tune::Cost::MinMax,
+        TuneCost::Typical => tune::Cost::Typical,
+    };
+    let opts = TuneOptions { controller, tunables, rounds: a.rounds, jobs, budget: a.budget, cost };
     eprintln!(
         "cfbs tune: {} on `{}` ({} runs), {} parameters, {} rounds, budget {} evaluations, {jobs} threads",
         controller.label(),
@@ -787,7 +807,7 @@ fn cmd_tune(a: TuneArgs, out: &mut impl Write) -> Result<(), CliError> {
     if a.json {
         let summary = |e: &tune::Evaluation| {
             let ch = |s: Option<crate::campaign::summary::Stats>| {
-                s.map(|s| serde_json::json!({"median": s.median, "p95": s.p95}))
+                s.map(|s| serde_json::json!({"median": s.median, "p95": s.p95, "max": s.max}))
             };
             let rr = &e.summary.rms_ref_deg;
             serde_json::json!({
@@ -803,7 +823,8 @@ fn cmd_tune(a: TuneArgs, out: &mut impl Write) -> Result<(), CliError> {
         let obj = serde_json::json!({
             "campaign": c.name,
             "controller": controller.label(),
-            "cost_formula": tune::COST_FORMULA,
+            "cost": opts.cost,
+            "cost_formula": opts.cost.formula(),
             "start_cost": r.start_cost,
             "final_cost": r.best_cost,
             "values": values,

@@ -2,11 +2,18 @@
 //! PID baseline), scored on a campaign, so both are tuned with the same tool, the same
 //! campaign, the same cost and the same rules.
 //!
-//! **Cost.** Over the campaign's runs flown by the tuned controller only:
+//! **Cost.** Over the campaign's runs flown by the tuned controller only, with m_c, p_c and w_c
+//! the median, p95 and maximum over the runs of the RMS error of channel c against the fixed
+//! reference (`rms_ref_deg`, which no controller setting changes), deg, and ₀ the start's:
 //!
-//! cost = 100 · departed / runs + ⅓ Σ_{c ∈ α, β, μ} q_c / q_c(start),
-//! q_c = median + p95 over the runs of the RMS error of channel c against the fixed reference
-//! (`rms_ref_deg`, which no controller setting changes), deg.
+//! - [`Cost::MinMax`] (the default): cost = 100 · departed / runs + ⅑ Σ_{c ∈ α, β, μ}
+//!   (m_c / m_c₀ + p_c / p_c₀ + w_c / w_c₀): the typical run, the tail and the worst run weigh
+//!   the same, each relative to the start. The worst run is what a near-departure shows in
+//!   before it departs; a cost without it drives the search onto knife edges whose neighbours
+//!   depart (a tune with [`Cost::Typical`] reached 0 departures on the tuning campaign and
+//!   departed 4 times on the validation one, with a worst β of 4.9° where the start had 0.43°).
+//! - [`Cost::Typical`]: cost = 100 · departed / runs + ⅓ Σ_c (m_c + p_c) / (m_c₀ + p_c₀), the
+//!   first tunes' cost.
 //!
 //! Runs that could not start count as departed. So the start has cost 100·d₀/n + 1, and one
 //! departure in 60 runs (1.67) outweighs a 167 % change of the error term.
@@ -35,10 +42,34 @@ use crate::params::pid::{self as pid_params, PidParamDef};
 use crate::params::{self, ParamDef};
 use crate::scenario::runner::Baseline;
 
-/// The cost, in words (help text, docs, output file header).
-pub const COST_FORMULA: &str = "cost = 100 x departed/runs + mean over alpha, beta, mu of \
-     (median + p95 of RMS error against the fixed reference) / (the same at the start); \
-     runs that could not start count as departed";
+/// Which statistics of the runs' errors the cost weighs (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Cost {
+    /// Median, p95 and worst run, each relative to the start.
+    #[default]
+    MinMax,
+    /// Median + p95, relative to the start's.
+    Typical,
+}
+
+impl Cost {
+    /// The cost, in words (help text, docs, output file header).
+    pub fn formula(self) -> &'static str {
+        match self {
+            Cost::MinMax => {
+                "cost = 100 x departed/runs + mean over alpha, beta, mu and over median, p95 and max \
+                 of the RMS error against the fixed reference, each / the same at the start; runs that \
+                 could not start count as departed"
+            }
+            Cost::Typical => {
+                "cost = 100 x departed/runs + mean over alpha, beta, mu of (median + p95 of RMS \
+                 error against the fixed reference) / (the same at the start); runs that could not \
+                 start count as departed"
+            }
+        }
+    }
+}
 
 /// Tuned when no `--tune` is given with `--controller cfbs`: k1, k2 and the command filter's ω.
 pub const DEFAULT_CFBS: [&str; 7] =
@@ -202,9 +233,9 @@ pub fn factor(round: usize) -> f64 {
     2f64.powf(0.5f64.powi(round.saturating_sub(1) as i32))
 }
 
-/// median + p95 of RMS-ref per channel.
-fn quality(s: &ControllerSummary) -> Option<[f64; 3]> {
-    let q = |st: Option<Stats>| st.map(|s| s.median + s.p95).filter(|x| x.is_finite());
+/// [median, p95, max] of RMS-ref per channel [α, β, μ].
+fn quality(s: &ControllerSummary) -> Option<[[f64; 3]; 3]> {
+    let q = |st: Option<Stats>| Some([st?.median, st?.p95, st?.max]).filter(|x| x.iter().all(|v| v.is_finite()));
     let c = &s.rms_ref_deg;
     Some([q(c.alpha)?, q(c.beta)?, q(c.mu)?])
 }
@@ -216,17 +247,22 @@ pub struct Evaluation {
     pub runs: usize,
     /// Runs that departed or could not start.
     pub departed: usize,
-    /// median + p95 of RMS-ref per channel [α, β, μ], deg (null: no run flew).
-    pub quality_deg: Option<[f64; 3]>,
+    /// [median, p95, max] of RMS-ref per channel [α, β, μ], deg (null: no run flew).
+    pub quality_deg: Option<[[f64; 3]; 3]>,
     /// The summary of the tuned controller's runs.
     pub summary: ControllerSummary,
 }
 
 impl Evaluation {
-    /// The cost against the start's quality `q0`.
-    pub fn cost(&self, q0: &[f64; 3]) -> f64 {
+    /// The `kind` cost against the start's quality `q0`.
+    pub fn cost(&self, kind: Cost, q0: &[[f64; 3]; 3]) -> f64 {
         let Some(q) = self.quality_deg else { return f64::INFINITY };
-        let err = (0..3).map(|i| q[i] / q0[i]).sum::<f64>() / 3.0;
+        let err = match kind {
+            Cost::MinMax => {
+                (0..3).flat_map(|c| (0..3).map(move |s| (c, s))).map(|(c, s)| q[c][s] / q0[c][s]).sum::<f64>() / 9.0
+            }
+            Cost::Typical => (0..3).map(|c| (q[c][0] + q[c][1]) / (q0[c][0] + q0[c][1])).sum::<f64>() / 3.0,
+        };
         let c = 100.0 * self.departed as f64 / self.runs.max(1) as f64 + err;
         if c.is_nan() {
             f64::INFINITY
@@ -293,6 +329,8 @@ pub struct TuneOptions {
     /// At most this many campaign evaluations, the start included (`None`: 1 + 2 · rounds ·
     /// parameters). The same number for both controllers gives them the same budget.
     pub budget: Option<usize>,
+    /// What the cost weighs.
+    pub cost: Cost,
 }
 
 impl TuneOptions {
@@ -382,7 +420,7 @@ pub fn tune(
     let airframe = Airframe::f16();
     let eval = |p: &Point| evaluate(c, &specs, opts.controller, p, opts.jobs, &airframe);
     let start_eval = eval(&start);
-    let Some(q0) = start_eval.quality_deg.filter(|q| q.iter().all(|x| *x > 0.0)) else {
+    let Some(q0) = start_eval.quality_deg.filter(|q| q.iter().flatten().all(|x| *x > 0.0)) else {
         return Err(TuneError::Refused(format!(
             "{}: the start point flies no run of the campaign with {} ({} of {} could not start or departed \
              without a figure): nothing to compare candidates with",
@@ -392,7 +430,7 @@ pub fn tune(
             start_eval.runs
         )));
     };
-    let start_cost = start_eval.cost(&q0);
+    let start_cost = start_eval.cost(opts.cost, &q0);
     let mut evaluations = 1;
     on_step(&Step {
         evaluation: 1,
@@ -424,7 +462,7 @@ pub fn tune(
                 }
                 let cand = t.with(&best, v).map_err(TuneError::Refused)?;
                 let e = eval(&cand);
-                let cost = e.cost(&q0);
+                let cost = e.cost(opts.cost, &q0);
                 evaluations += 1;
                 let beats = cost < winner.as_ref().map_or(best_cost, |w| w.2);
                 let departed = e.departed;
@@ -465,7 +503,7 @@ pub fn render(c: &Campaign, opts: &TuneOptions, r: &TuneResult) -> String {
         c.runs(),
         super::fingerprint(c, &r.start.settings, &r.start.pid)
     );
-    let _ = writeln!(title, "{COST_FORMULA}");
+    let _ = writeln!(title, "{}", opts.cost.formula());
     let _ = writeln!(
         title,
         "start cost {:.6} ({} of {} departed) -> final cost {:.6} ({} departed)",
@@ -522,7 +560,7 @@ mod tests {
         let e = |departed, q: f64| Evaluation {
             runs: 60,
             departed,
-            quality_deg: Some([q; 3]),
+            quality_deg: Some([[q; 3]; 3]),
             summary: ControllerSummary {
                 runs: 60,
                 diverged: departed,
@@ -533,9 +571,39 @@ mod tests {
                 diverged_runs: vec![],
             },
         };
-        let q0 = [1.0; 3];
-        assert_eq!(e(0, 1.0).cost(&q0), 1.0);
-        assert!(e(1, 1.0).cost(&q0) > e(0, 2.6).cost(&q0));
-        assert!(e(1, 1.0).cost(&q0) < e(0, 2.7).cost(&q0));
+        let q0 = [[1.0; 3]; 3];
+        for kind in [Cost::MinMax, Cost::Typical] {
+            assert_eq!(e(0, 1.0).cost(kind, &q0), 1.0);
+            assert!(e(1, 1.0).cost(kind, &q0) > e(0, 2.6).cost(kind, &q0));
+            assert!(e(1, 1.0).cost(kind, &q0) < e(0, 2.7).cost(kind, &q0));
+        }
+    }
+
+    #[test]
+    fn the_min_max_cost_sees_a_worse_worst_run_that_the_typical_cost_does_not() {
+        let with = |q: [[f64; 3]; 3]| Evaluation {
+            runs: 1200,
+            departed: 0,
+            quality_deg: Some(q),
+            summary: ControllerSummary {
+                runs: 1200,
+                diverged: 0,
+                errors: 0,
+                rms_deg: super::super::summary::ChannelStats { alpha: None, beta: None, mu: None },
+                rms_ref_deg: super::super::summary::ChannelStats { alpha: None, beta: None, mu: None },
+                saturation_fraction: None,
+                diverged_runs: vec![],
+            },
+        };
+        // [median, p95, max] per channel: the second tune's β, better typical runs, a worst run
+        // eleven times the start's
+        let q0 = [[0.555, 1.24, 2.58], [0.069, 0.179, 0.432], [1.02, 3.80, 37.5]];
+        let edge = with([[0.558, 1.16, 3.01], [0.038, 0.112, 4.86], [0.874, 3.73, 15.0]]);
+        assert!(edge.cost(Cost::Typical, &q0) < 1.0, "{}", edge.cost(Cost::Typical, &q0));
+        assert!(edge.cost(Cost::MinMax, &q0) > 1.0, "{}", edge.cost(Cost::MinMax, &q0));
+        // each statistic weighs one ninth, relative to the start's
+        let mut q = q0;
+        q[2][2] *= 2.0;
+        assert!((with(q).cost(Cost::MinMax, &q0) - (1.0 + 1.0 / 9.0)).abs() < 1e-12);
     }
 }

@@ -19,8 +19,8 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use super::command_filter::check_pos_finite;
 use super::ConfigError;
+use super::{check_non_negative, check_positive};
 
 /// Which error drives the weight update.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -52,11 +52,9 @@ impl<const L: usize> AdaptationConfig<L> {
     /// [`ConfigError::NonPositive`] naming the offending setting.
     pub fn validate(&self) -> Result<(), ConfigError> {
         for &g in self.gain.iter() {
-            check_pos_finite(g, "adaptation gain")?;
+            check_positive(g, "adaptation gain")?;
         }
-        if !(self.sigma.is_finite() && self.sigma >= 0.0) {
-            return Err(ConfigError::NonPositive { what: "sigma", value: self.sigma });
-        }
+        check_non_negative(self.sigma, "sigma")?;
         if self.w_max.is_nan() || self.w_max <= 0.0 {
             return Err(ConfigError::NonPositive { what: "weight bound w_max", value: self.w_max });
         }

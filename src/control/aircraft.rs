@@ -18,8 +18,8 @@ use sim_bridge::airframe::{AirState, Airframe, Engine, PreparedAirframe, StrictF
 
 use super::reference::{AirspeedHold, Envelope, Reference, ReferenceOutput, ReferenceSettings};
 use super::{
-    AdaptationConfig, BlockConfig, BlockModel, Cfbs, CfbsConfig, CfbsInput, CfbsStatus, CommandFilterConfig,
-    ConfigError, PrefilterKind, Rbf, StepError, UpdateLaw,
+    check_non_negative, check_positive, AdaptationConfig, BlockConfig, BlockModel, Cfbs, CfbsConfig, CfbsInput,
+    CfbsStatus, CommandFilterConfig, ConfigError, PrefilterKind, Rbf, StepError, UpdateLaw,
 };
 
 /// RBF nodes per network.
@@ -107,8 +107,8 @@ pub struct AircraftSettings {
     /// the surfaces are where they were commanded, the paper). With a model, the surfaces it
     /// predicts drive the nominal f2 and the saturation compensation in ξ2, so the
     /// compensated error z2 discounts the actuators' lag and rate limiting.
-    pub actuator_bandwidth: f64,
-    /// The assumed actuators' rate limit, deg/s (used with `actuator_bandwidth`).
+    pub actuator_bandwidth_radps: f64,
+    /// The assumed actuators' rate limit, deg/s (used with `actuator_bandwidth_radps`).
     pub actuator_rate_degps: f64,
     /// The gain-margin monitor (needs the actuator model): a surface whose command swings both
     /// ways by more than this beyond what the assumed actuator reaches, within
@@ -179,7 +179,7 @@ impl AircraftSettings {
             effectiveness_max: 3.0,
             effectiveness_sigma: 0.0,
             inner_loop: InnerLoop::Backstepping,
-            actuator_bandwidth: 0.0,
+            actuator_bandwidth_radps: 0.0,
             actuator_rate_degps: 60.0,
             oscillation_amplitude_deg: 0.0,
             oscillation_gain: 2.0,
@@ -240,7 +240,7 @@ impl Default for AircraftSettings {
             filter_omega: 113.1,
             // the F-16's actuators (20.2 rad/s, 60°/s) drive f2 and the saturation
             // compensation, so z2 discounts their lag
-            actuator_bandwidth: 20.2,
+            actuator_bandwidth_radps: 20.2,
             actuator_rate_degps: 60.0,
             // the gain-margin monitor: a command swinging ±5° beyond what the actuator reaches
             // raises θ̂ of that surface (scales its command down) until the swing stops
@@ -408,9 +408,7 @@ impl AircraftController {
     /// A controller over `airframe` (the nominal model is it scaled by `aero_scale`),
     /// falling back to `trim`.
     pub fn new(settings: AircraftSettings, airframe: &Airframe, trim: TrimPoint) -> Result<Self, ConfigError> {
-        if !(settings.aero_scale.is_finite() && settings.aero_scale > 0.0) {
-            return Err(ConfigError::NonPositive { what: "aero_scale", value: settings.aero_scale });
-        }
+        check_positive(settings.aero_scale, "aero_scale")?;
         check_effectiveness(&settings)?;
         let mut core = Cfbs::new(core_config(&settings)?)?;
         core.set_channel_gain(0, Vector3::from(settings.nn1_channel_gain))?;
@@ -495,9 +493,7 @@ impl AircraftController {
         let cfg = core_config(&s)?;
         s.reference.validate()?;
         s.airspeed_hold.validate()?;
-        if !(s.aero_scale.is_finite() && s.aero_scale > 0.0) {
-            return Err(ConfigError::NonPositive { what: "aero_scale", value: s.aero_scale });
-        }
+        check_positive(s.aero_scale, "aero_scale")?;
         if let Some(&v) = s.nn1_channel_sigma.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
             return Err(ConfigError::NonPositive { what: "nn1 channel sigma multiplier", value: v });
         }
@@ -662,7 +658,7 @@ impl AircraftController {
     /// a gain-margin heuristic in the spirit of ArduPilot's slew-rate gain limiter (SMAX), which
     /// needs oscillation both ways, so a step that the actuators lag does not count.
     fn monitor_oscillation(&mut self, dt: f64) {
-        if self.settings.oscillation_amplitude_deg == 0.0 || self.settings.actuator_bandwidth == 0.0 {
+        if self.settings.oscillation_amplitude_deg == 0.0 || self.settings.actuator_bandwidth_radps == 0.0 {
             return;
         }
         let decay = self.step_factors(dt).1;
@@ -689,7 +685,8 @@ impl AircraftController {
     fn step_factors(&mut self, dt: f64) -> (f64, f64) {
         if self.step_factors.0 != dt {
             let s = &self.settings;
-            self.step_factors = (dt, 1.0 - (-s.actuator_bandwidth * dt).exp(), (-dt / s.oscillation_window_s).exp());
+            self.step_factors =
+                (dt, 1.0 - (-s.actuator_bandwidth_radps * dt).exp(), (-dt / s.oscillation_window_s).exp());
         }
         (self.step_factors.1, self.step_factors.2)
     }
@@ -697,7 +694,7 @@ impl AircraftController {
     /// The assumed actuators over the last interval: first order towards the last command,
     /// at most `actuator_rate`.
     fn advance_actuators(&mut self, dt: f64) {
-        if self.settings.actuator_bandwidth == 0.0 {
+        if self.settings.actuator_bandwidth_radps == 0.0 {
             return;
         }
         let a = self.step_factors(dt).0;
@@ -757,7 +754,7 @@ impl AircraftController {
                     sat[i] = us[i] != u[i];
                 }
                 self.u_applied = us;
-                if self.settings.actuator_bandwidth == 0.0 || !self.initialized {
+                if self.settings.actuator_bandwidth_radps == 0.0 || !self.initialized {
                     self.u_surface = us;
                 }
                 self.last_g2 = Some((model.g2, us));
@@ -806,12 +803,8 @@ impl AircraftController {
 }
 
 fn check_effectiveness(s: &AircraftSettings) -> Result<(), ConfigError> {
-    let ok = |v: f64| v.is_finite() && v >= 0.0;
-    for (what, v) in [("effectiveness gain", s.effectiveness_gain), ("effectiveness sigma", s.effectiveness_sigma)] {
-        if !ok(v) {
-            return Err(ConfigError::NonPositive { what, value: v });
-        }
-    }
+    check_non_negative(s.effectiveness_gain, "effectiveness gain")?;
+    check_non_negative(s.effectiveness_sigma, "effectiveness sigma")?;
     if !(s.effectiveness_min > 0.0
         && s.effectiveness_min <= 1.0
         && s.effectiveness_max >= 1.0
@@ -822,25 +815,12 @@ fn check_effectiveness(s: &AircraftSettings) -> Result<(), ConfigError> {
             value: s.effectiveness_min,
         });
     }
-    if !(s.actuator_bandwidth.is_finite() && s.actuator_bandwidth >= 0.0) {
-        return Err(ConfigError::NonPositive { what: "actuator model bandwidth", value: s.actuator_bandwidth });
-    }
-    if !(s.actuator_rate_degps.is_finite() && s.actuator_rate_degps > 0.0) {
-        return Err(ConfigError::NonPositive { what: "actuator model rate limit", value: s.actuator_rate_degps });
-    }
-    if !(s.oscillation_amplitude_deg.is_finite() && s.oscillation_amplitude_deg >= 0.0) {
-        return Err(ConfigError::NonPositive { what: "oscillation amplitude", value: s.oscillation_amplitude_deg });
-    }
-    for (what, v) in [
-        ("oscillation gain", s.oscillation_gain),
-        ("oscillation window", s.oscillation_window_s),
-        ("oscillation recovery", s.oscillation_recovery_s),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(ConfigError::NonPositive { what, value: v });
-        }
-    }
-    Ok(())
+    check_non_negative(s.actuator_bandwidth_radps, "actuator model bandwidth")?;
+    check_positive(s.actuator_rate_degps, "actuator model rate limit")?;
+    check_non_negative(s.oscillation_amplitude_deg, "oscillation amplitude")?;
+    check_positive(s.oscillation_gain, "oscillation gain")?;
+    check_positive(s.oscillation_window_s, "oscillation window")?;
+    check_positive(s.oscillation_recovery_s, "oscillation recovery")
 }
 
 fn inverse_or_nan(g: &nalgebra::Matrix3<f64>) -> nalgebra::Matrix3<f64> {
@@ -938,7 +918,7 @@ mod tests {
         let lag = 1.0 - (-20.2f64 * 0.005).exp();
         let expect = -0.01 * (1.0 - (1.0 - lag).powi(20));
         assert!((c.u_surface[1] - expect).abs() < 1e-12);
-        let off = AircraftSettings { actuator_bandwidth: -1.0, ..AircraftSettings::default() };
+        let off = AircraftSettings { actuator_bandwidth_radps: -1.0, ..AircraftSettings::default() };
         assert!(AircraftController::new(off, &Airframe::f16(), TrimPoint::default()).is_err());
     }
 

@@ -59,7 +59,8 @@
 use nalgebra::{SMatrix, SVector};
 
 use super::adaptation::{Adaptation, AdaptationConfig, UpdateLaw};
-use super::command_filter::{check_pos_finite, CommandFilter, CommandFilterConfig};
+use super::check_positive;
+use super::command_filter::{CommandFilter, CommandFilterConfig};
 use super::compensator::Compensator;
 use super::rbf::Rbf;
 use super::ConfigError;
@@ -212,7 +213,7 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
         }
         for (i, b) in cfg.blocks.iter().enumerate() {
             for &k in b.k.iter() {
-                check_pos_finite(k, "backstepping gain k")?;
+                check_positive(k, "backstepping gain k")?;
             }
             b.adaptation.validate()?;
             if i > 0 {
@@ -440,7 +441,7 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
     /// [`ConfigError::NonPositive`]; unchanged on error.
     pub fn set_k(&mut self, i: usize, k: SVector<f64, N>) -> Result<(), ConfigError> {
         for &v in k.iter() {
-            check_pos_finite(v, "backstepping gain k")?;
+            check_positive(v, "backstepping gain k")?;
         }
         self.k[i] = k;
         Ok(())

@@ -30,7 +30,7 @@
 
 use nalgebra::SVector;
 
-use super::ConfigError;
+use super::{check_positive, ConfigError};
 
 /// Exact transition matrix e^{A t} of A = [[0, 1], [−ω², −2ζω]], row-major.
 ///
@@ -77,8 +77,8 @@ impl<const N: usize> CommandFilterConfig<N> {
     /// # Errors
     /// [`ConfigError::NonPositive`] naming the offending setting.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        check_pos_finite(self.omega, "command filter omega")?;
-        check_pos_finite(self.zeta, "command filter zeta")?;
+        check_positive(self.omega, "command filter omega")?;
+        check_positive(self.zeta, "command filter zeta")?;
         for &m in self.mag_limit.iter() {
             if m.is_nan() || m <= 0.0 {
                 return Err(ConfigError::NonPositive { what: "command filter magnitude limit", value: m });
@@ -90,14 +90,6 @@ impl<const N: usize> CommandFilterConfig<N> {
             }
         }
         Ok(())
-    }
-}
-
-pub(crate) fn check_pos_finite(v: f64, what: &'static str) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(ConfigError::NonPositive { what, value: v })
     }
 }
 
@@ -134,8 +126,8 @@ impl<const N: usize> CommandFilter<N> {
     /// # Errors
     /// [`ConfigError::NonPositive`]; the filter is unchanged on error.
     pub fn set_filter(&mut self, omega: f64, zeta: f64) -> Result<(), ConfigError> {
-        check_pos_finite(omega, "command filter omega")?;
-        check_pos_finite(zeta, "command filter zeta")?;
+        check_positive(omega, "command filter omega")?;
+        check_positive(zeta, "command filter zeta")?;
         self.cfg.omega = omega;
         self.cfg.zeta = zeta;
         self.phi_dt = f64::NAN;

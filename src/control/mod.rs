@@ -34,6 +34,25 @@ pub use compensator::Compensator;
 pub use prefilter::{Prefilter, PrefilterKind};
 pub use rbf::Rbf;
 
+/// `v` is finite and > 0, else [`ConfigError::NonPositive`] naming `what`: the one check every
+/// controller setting with that rule goes through.
+pub(crate) fn check_positive(v: f64, what: &'static str) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::NonPositive { what, value: v })
+    }
+}
+
+/// `v` is finite and ≥ 0, else [`ConfigError::NonPositive`] naming `what`.
+pub(crate) fn check_non_negative(v: f64, what: &'static str) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::NonPositive { what, value: v })
+    }
+}
+
 /// A refused controller setting (construction or setter). Nothing is half-applied.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum ConfigError {

@@ -34,7 +34,7 @@ use sim_bridge::airframe::Surfaces;
 
 use super::aircraft::{AircraftOutput, AircraftSettings, Measurement, Setpoint, TrimPoint};
 use super::reference::{AirspeedHold, Reference, ReferenceOutput, ReferenceSettings};
-use super::{wrap_pi, ConfigError};
+use super::{check_non_negative, check_positive, wrap_pi, ConfigError};
 
 /// The moment sign of a positive deflection of [δa, δe, δr] on this F-16: positive aileron
 /// gives a negative rolling moment, positive (trailing-edge down) elevator a nose-down
@@ -116,22 +116,6 @@ impl Default for PidSettings {
     }
 }
 
-fn check_nonneg(v: f64, what: &'static str) -> Result<(), ConfigError> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(ConfigError::NonPositive { what, value: v })
-    }
-}
-
-fn check_pos(v: f64, what: &'static str) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(ConfigError::NonPositive { what, value: v })
-    }
-}
-
 impl PidSettings {
     /// Checks every setting.
     ///
@@ -141,13 +125,13 @@ impl PidSettings {
     /// that is not finite and > 0; [`ConfigError::NonFinite`] for a non-finite α bound.
     pub fn validate(&self) -> Result<(), ConfigError> {
         for i in 0..3 {
-            check_nonneg(self.angle_p[i], "pid angle_p")?;
-            check_nonneg(self.rate_p[i], "pid rate_p")?;
-            check_nonneg(self.rate_i[i], "pid rate_i")?;
-            check_nonneg(self.rate_ff[i], "pid rate_ff")?;
-            check_nonneg(self.integrator_limit[i], "pid integrator_limit")?;
-            check_pos(self.rate_sp_limit[i], "pid rate_sp_limit")?;
-            check_pos(self.surface_limit[i], "pid surface_limit")?;
+            check_non_negative(self.angle_p[i], "pid angle_p")?;
+            check_non_negative(self.rate_p[i], "pid rate_p")?;
+            check_non_negative(self.rate_i[i], "pid rate_i")?;
+            check_non_negative(self.rate_ff[i], "pid rate_ff")?;
+            check_non_negative(self.integrator_limit[i], "pid integrator_limit")?;
+            check_positive(self.rate_sp_limit[i], "pid rate_sp_limit")?;
+            check_positive(self.surface_limit[i], "pid surface_limit")?;
         }
         self.reference.validate()?;
         self.airspeed_hold.validate()

@@ -21,7 +21,8 @@
 
 use nalgebra::SVector;
 
-use super::command_filter::{check_pos_finite, second_order_transition};
+use super::check_positive;
+use super::command_filter::second_order_transition;
 use super::ConfigError;
 
 /// Which prefilter dynamics to use.
@@ -57,7 +58,7 @@ impl<const N: usize> Prefilter<N> {
     /// [`ConfigError::NonPositive`] if a τ is not finite and > 0.
     pub fn new(kind: PrefilterKind, tau: SVector<f64, N>) -> Result<Self, ConfigError> {
         for &t in tau.iter() {
-            check_pos_finite(t, "prefilter time constant")?;
+            check_positive(t, "prefilter time constant")?;
         }
         Ok(Self {
             kind,
@@ -86,7 +87,7 @@ impl<const N: usize> Prefilter<N> {
     /// [`ConfigError::NonPositive`]; unchanged on error.
     pub fn set_tau(&mut self, tau: SVector<f64, N>) -> Result<(), ConfigError> {
         for &t in tau.iter() {
-            check_pos_finite(t, "prefilter time constant")?;
+            check_positive(t, "prefilter time constant")?;
         }
         self.tau = tau;
         self.phi_dt = f64::NAN;

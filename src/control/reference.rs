@@ -7,7 +7,7 @@
 use nalgebra::Vector3;
 
 use super::aircraft::Setpoint;
-use super::{wrap_pi, ConfigError, Prefilter, PrefilterKind};
+use super::{check_non_negative, check_positive, wrap_pi, ConfigError, Prefilter, PrefilterKind};
 
 /// The setpoints a controller accepts; commands outside are clamped (SI: rad, m/s).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,14 +40,6 @@ impl Default for Envelope {
     }
 }
 
-fn positive(v: f64, what: &'static str) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(ConfigError::NonPositive { what, value: v })
-    }
-}
-
 impl Envelope {
     /// # Errors
     /// [`ConfigError::NonFinite`] for a non-finite α bound; [`ConfigError::NonPositive`] for an
@@ -58,11 +50,11 @@ impl Envelope {
                 return Err(ConfigError::NonFinite { what });
             }
         }
-        positive(self.alpha_max_rad - self.alpha_min_rad, "envelope alpha_max - alpha_min")?;
-        positive(self.beta_max_rad, "envelope beta_max")?;
-        positive(self.mu_max_rad, "envelope mu_max")?;
-        positive(self.airspeed_min_mps, "envelope airspeed_min")?;
-        positive(self.airspeed_max_mps - self.airspeed_min_mps, "envelope airspeed_max - airspeed_min")
+        check_positive(self.alpha_max_rad - self.alpha_min_rad, "envelope alpha_max - alpha_min")?;
+        check_positive(self.beta_max_rad, "envelope beta_max")?;
+        check_positive(self.mu_max_rad, "envelope mu_max")?;
+        check_positive(self.airspeed_min_mps, "envelope airspeed_min")?;
+        check_positive(self.airspeed_max_mps - self.airspeed_min_mps, "envelope airspeed_max - airspeed_min")
     }
 
     /// The setpoint clamped to the envelope: ([α, β, μ], V, whether anything was clamped —
@@ -221,9 +213,7 @@ impl AirspeedHold {
     /// [`ConfigError::NonPositive`] for a gain that is negative or not finite.
     pub fn validate(&self) -> Result<(), ConfigError> {
         for (v, what) in [(self.kp_per_mps, "airspeed hold kp"), (self.ki_per_m, "airspeed hold ki")] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(ConfigError::NonPositive { what, value: v });
-            }
+            check_non_negative(v, what)?;
         }
         Ok(())
     }

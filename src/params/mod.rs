@@ -436,8 +436,8 @@ fn build() -> Vec<ParamDef> {
             200.0,
             "rad/s",
             "Actuator bandwidth the controller assumes (0 = none: surfaces where commanded)",
-            |s| s.actuator_bandwidth,
-            |s, v| s.actuator_bandwidth = v
+            |s| s.actuator_bandwidth_radps,
+            |s, v| s.actuator_bandwidth_radps = v
         ),
         p!(
             "SURF_ACT_RATE",
