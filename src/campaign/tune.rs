@@ -258,9 +258,7 @@ impl Evaluation {
     pub fn cost(&self, kind: Cost, q0: &[[f64; 3]; 3]) -> f64 {
         let Some(q) = self.quality_deg else { return f64::INFINITY };
         let err = match kind {
-            Cost::MinMax => {
-                (0..3).flat_map(|c| (0..3).map(move |s| (c, s))).map(|(c, s)| q[c][s] / q0[c][s]).sum::<f64>() / 9.0
-            }
+            Cost::MinMax => q.iter().flatten().zip(q0.iter().flatten()).map(|(x, x0)| x / x0).sum::<f64>() / 9.0,
             Cost::Typical => (0..3).map(|c| (q[c][0] + q[c][1]) / (q0[c][0] + q0[c][1])).sum::<f64>() / 3.0,
         };
         let c = 100.0 * self.departed as f64 / self.runs.max(1) as f64 + err;

@@ -494,8 +494,8 @@ impl AircraftController {
         s.reference.validate()?;
         s.airspeed_hold.validate()?;
         check_positive(s.aero_scale, "aero_scale")?;
-        if let Some(&v) = s.nn1_channel_sigma.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
-            return Err(ConfigError::NonPositive { what: "nn1 channel sigma multiplier", value: v });
+        for &v in &s.nn1_channel_sigma {
+            check_non_negative(v, "nn1 channel sigma multiplier")?;
         }
         check_effectiveness(&s)?;
         let layout_changed = s.nn_input != self.settings.nn_input
@@ -710,18 +710,16 @@ impl AircraftController {
         let mu = sim_bridge::airframe::wind::mu(m.alpha_rad, m.beta_rad, m.phi_rad, m.theta_rad);
         let x1 = Vector3::new(m.alpha_rad, m.beta_rad, mu);
         let x2 = m.omega_b_radps;
-        let dt_ok = dt.is_finite() && dt > 0.0;
-
-        let advance = (self.initialized && dt_ok).then_some(dt);
+        let advance = (self.initialized && dt.is_finite() && dt > 0.0).then_some(dt);
         let ReferenceOutput { command: cmd, airspeed_mps: v_cmd, clamped, yc, yc_dot } =
             self.reference.step(sp, &x1, m.vt_mps, !self.initialized, advance);
 
-        if self.initialized && dt_ok {
+        if let Some(dt) = advance {
             self.advance_actuators(dt);
             self.monitor_oscillation(dt);
         }
         let model = self.nominal_model(m);
-        if self.initialized && dt_ok {
+        if let Some(dt) = advance {
             let z2 = self.core.status().z[1];
             self.update_effectiveness(&z2, dt);
         }
@@ -767,7 +765,7 @@ impl AircraftController {
                     advance,
                 );
                 self.airspeed_integral = integral;
-                if dt_ok && self.initialized {
+                if let Some(dt) = advance {
                     let e_eng = &self.nominal.airframe().engine;
                     self.power_pct = advance_power(e_eng, self.power_pct, throttle, dt);
                 }

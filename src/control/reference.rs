@@ -95,7 +95,7 @@ impl ReferenceSettings {
     /// [`Envelope::validate`]'s, or a τ that is not finite and > 0.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.envelope.validate()?;
-        Prefilter::<3>::new(self.prefilter, Vector3::repeat(self.prefilter_tau_s)).map(|_| ())
+        check_positive(self.prefilter_tau_s, "prefilter time constant")
     }
 }
 
