@@ -707,18 +707,18 @@ impl AircraftController {
 
     /// One control step: `dt` is the time since the previous step (ignored on the first).
     pub fn update(&mut self, m: &Measurement, sp: &Setpoint, dt: f64) -> AircraftOutput {
-        let mu = sim_bridge::airframe::wind::mu(m.alpha_rad, m.beta_rad, m.phi_rad, m.theta_rad);
-        let x1 = Vector3::new(m.alpha_rad, m.beta_rad, mu);
-        let x2 = m.omega_b_radps;
         let advance = (self.initialized && dt.is_finite() && dt > 0.0).then_some(dt);
-        let ReferenceOutput { command: cmd, airspeed_mps: v_cmd, clamped, yc, yc_dot } =
-            self.reference.step(sp, &x1, m.vt_mps, !self.initialized, advance);
-
         if let Some(dt) = advance {
             self.advance_actuators(dt);
             self.monitor_oscillation(dt);
         }
+        // the model's wind axes carry μ of the measured (α, β, φ, θ)
         let model = self.nominal_model(m);
+        let x1 = Vector3::new(m.alpha_rad, m.beta_rad, model.wind.mu_rad);
+        let x2 = m.omega_b_radps;
+        let ReferenceOutput { command: cmd, airspeed_mps: v_cmd, clamped, yc, yc_dot } =
+            self.reference.step(sp, &x1, m.vt_mps, !self.initialized, advance);
+
         if let Some(dt) = advance {
             let z2 = self.core.status().z[1];
             self.update_effectiveness(&z2, dt);

@@ -101,9 +101,11 @@ pub struct CommandFilter<const N: usize> {
     q1: SVector<f64, N>,
     /// q₂ = ẋ_c.
     q2: SVector<f64, N>,
-    /// dt for which `phi` is valid (NaN: not computed yet).
+    /// dt for which `phi` and `lag` are valid (NaN: not computed yet).
     phi_dt: f64,
     phi: [[f64; 2]; 2],
+    /// The rate-limited branch's (e^{−a dt}, ∫₀^dt e^{−aτ} dτ), a = 2ζω.
+    lag: (f64, f64),
 }
 
 impl<const N: usize> CommandFilter<N> {
@@ -113,7 +115,14 @@ impl<const N: usize> CommandFilter<N> {
     /// See [`CommandFilterConfig::validate`].
     pub fn new(cfg: CommandFilterConfig<N>) -> Result<Self, ConfigError> {
         cfg.validate()?;
-        Ok(Self { cfg, q1: SVector::zeros(), q2: SVector::zeros(), phi_dt: f64::NAN, phi: [[0.0; 2]; 2] })
+        Ok(Self {
+            cfg,
+            q1: SVector::zeros(),
+            q2: SVector::zeros(),
+            phi_dt: f64::NAN,
+            phi: [[0.0; 2]; 2],
+            lag: (0.0, 0.0),
+        })
     }
 
     /// The settings.
@@ -168,15 +177,15 @@ impl<const N: usize> CommandFilter<N> {
             return;
         }
         // `phi_dt` starts as NaN, so the first comparison always recomputes
+        let a = 2.0 * self.cfg.zeta * self.cfg.omega;
         if self.phi_dt.to_bits() != dt.to_bits() {
             self.phi = second_order_transition(self.cfg.omega, self.cfg.zeta, dt);
+            // the rate-limited branch's lag and ∫₀^dt e^{−aτ} dτ
+            self.lag = ((-a * dt).exp(), -(-a * dt).exp_m1() / a);
             self.phi_dt = dt;
         }
-        let phi = self.phi;
-        let a = 2.0 * self.cfg.zeta * self.cfg.omega;
+        let (phi, (lag, lag_int)) = (self.phi, self.lag);
         let kr = self.cfg.omega / (2.0 * self.cfg.zeta);
-        let lag = (-a * dt).exp();
-        let lag_int = -(-a * dt).exp_m1() / a; // ∫₀^dt e^{−aτ} dτ
         for ch in 0..N {
             let m = self.cfg.mag_limit[ch];
             let r_max = self.cfg.rate_limit[ch];

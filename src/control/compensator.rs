@@ -21,9 +21,30 @@
 use nalgebra::{SMatrix, SVector};
 
 /// The compensator state ξ of one block with `N` channels.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy)]
 pub struct Compensator<const N: usize> {
     xi: SVector<f64, N>,
+    /// The step factors of the last advance: the step is a fixed-rate loop, so they are
+    /// computed when k or dt change, not per step.
+    factors: Option<StepFactors<N>>,
+}
+
+/// The exact step of ξ̇ = −k ⊙ ξ + v over `dt`, per channel.
+#[derive(Debug, Clone, Copy)]
+struct StepFactors<const N: usize> {
+    k: SVector<f64, N>,
+    dt: f64,
+    /// e^{−k dt}.
+    decay: SVector<f64, N>,
+    /// (1 − e^{−k dt})/k (dt where k = 0).
+    gain: SVector<f64, N>,
+}
+
+/// Equal when ξ is (the cached step factors are not state).
+impl<const N: usize> PartialEq for Compensator<N> {
+    fn eq(&self, other: &Self) -> bool {
+        self.xi == other.xi
+    }
 }
 
 impl<const N: usize> Default for Compensator<N> {
@@ -35,7 +56,7 @@ impl<const N: usize> Default for Compensator<N> {
 impl<const N: usize> Compensator<N> {
     /// ξ = 0.
     pub fn new() -> Self {
-        Self { xi: SVector::zeros() }
+        Self { xi: SVector::zeros(), factors: None }
     }
 
     /// The current ξ (block-state units).
@@ -69,10 +90,21 @@ impl<const N: usize> Compensator<N> {
         if dt.is_nan() || dt <= 0.0 {
             return;
         }
+        let f = match self.factors {
+            Some(f) if f.k == *k && f.dt.to_bits() == dt.to_bits() => f,
+            _ => {
+                let mut f = StepFactors { k: *k, dt, decay: SVector::zeros(), gain: SVector::zeros() };
+                for ch in 0..N {
+                    let kd = k[ch] * dt;
+                    f.gain[ch] = if kd == 0.0 { dt } else { -(-kd).exp_m1() / k[ch] };
+                    f.decay[ch] = (-kd).exp();
+                }
+                self.factors = Some(f);
+                f
+            }
+        };
         for ch in 0..N {
-            let kd = k[ch] * dt;
-            let gain = if kd == 0.0 { dt } else { -(-kd).exp_m1() / k[ch] };
-            self.xi[ch] = (-kd).exp() * self.xi[ch] + gain * v[ch];
+            self.xi[ch] = f.decay[ch] * self.xi[ch] + f.gain[ch] * v[ch];
         }
     }
 }
@@ -96,6 +128,20 @@ mod tests {
         assert!((c.xi()[1] - 3.0 * t).abs() < 1e-12);
         c.reset();
         assert_eq!(*c.xi(), Vector2::zeros());
+    }
+
+    #[test]
+    fn a_new_gain_or_step_takes_new_factors() {
+        // k and dt change between advances: each advance is the exact step at its own (k, dt)
+        let v = Vector2::new(2.0, -1.0);
+        let mut c = Compensator::<2>::new();
+        let mut want = Vector2::zeros();
+        for (k, dt) in [(8.0, 0.005), (8.0, 0.005), (3.0, 0.005), (3.0, 0.02), (0.0, 0.02), (8.0, 0.005)] {
+            c.advance(&Vector2::repeat(k), &v, dt);
+            let (decay, gain) = if k == 0.0 { (1.0, dt) } else { ((-k * dt).exp(), (1.0 - (-k * dt).exp()) / k) };
+            want = want * decay + v * gain;
+            assert!((c.xi() - want).amax() < 1e-14, "k {k} dt {dt}: {} vs {want}", c.xi());
+        }
     }
 
     #[test]

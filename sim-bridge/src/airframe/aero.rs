@@ -153,7 +153,30 @@ impl PackedAero {
     }
 }
 
+/// The build-up at some deflections and at zero deflection, with the control-derivative
+/// tables the strict-feedback form needs ([`AeroData::coefficients_split_with`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct ControlSplit {
+    /// The coefficients at the deflections.
+    pub(crate) at_u: AeroCoefficients,
+    /// The coefficients at zero deflection.
+    pub(crate) at_zero: AeroCoefficients,
+    /// Rolling moment per normalised aileron at (β, α).
+    pub(crate) dlda: f64,
+    /// Rolling moment per normalised rudder at (β, α).
+    pub(crate) dldr: f64,
+    /// Yawing moment per normalised aileron at (β, α).
+    pub(crate) dnda: f64,
+    /// Yawing moment per normalised rudder at (β, α).
+    pub(crate) dndr: f64,
+    /// The CM table at (elevator, α).
+    pub(crate) cm_el: f64,
+    /// The CM table at (0, α).
+    pub(crate) cm_zero_el: f64,
+}
+
 /// The table values one build-up reads.
+#[derive(Clone, Copy)]
 struct TableValues {
     a1: [f64; 10],
     /// dlda, dldr, dnda, dndr.
@@ -246,24 +269,50 @@ impl AeroData {
         scale: &AeroScale,
         packed: Option<&PackedAero>,
     ) -> AeroCoefficients {
+        let t = self.table_values(input, packed, false).0;
+        self.build_up(&t, input, span_m, chord_m, xcg_ref_chord, scale)
+    }
+
+    /// The build-up at `input` and at `input` with every deflection zero, from one set of
+    /// table look-ups (bit for bit the two [`AeroData::coefficients_with`] calls), and the
+    /// control-derivative tables at (β, α) with CM at the elevator and at zero elevator.
+    pub(crate) fn coefficients_split_with(
+        &self,
+        input: &AeroInput,
+        span_m: f64,
+        chord_m: f64,
+        xcg_ref_chord: f64,
+        scale: &AeroScale,
+        packed: Option<&PackedAero>,
+    ) -> ControlSplit {
+        let (t, ea0) = self.table_values(input, packed, true);
+        let at_u = self.build_up(&t, input, span_m, chord_m, xcg_ref_chord, scale);
+        let zero = AeroInput { elevator_rad: 0.0, aileron_rad: 0.0, rudder_rad: 0.0, ..*input };
+        let t0 = TableValues { ea: ea0, ..t };
+        let at_zero = self.build_up(&t0, &zero, span_m, chord_m, xcg_ref_chord, scale);
+        let [dlda, dldr, dnda, dndr] = t.ba;
+        ControlSplit { at_u, at_zero, dlda, dldr, dnda, dndr, cm_el: t.ea[1], cm_zero_el: ea0[1] }
+    }
+
+    /// The tables at `input`, and (when `zero_el`) cx and cm at zero elevator (else NaN).
+    fn table_values(&self, input: &AeroInput, packed: Option<&PackedAero>, zero_el: bool) -> (TableValues, [f64; 2]) {
         let a = input.alpha_rad.to_degrees();
         let b = input.beta_rad.to_degrees();
         let el = input.elevator_rad.to_degrees();
-        let dail = input.aileron_rad.to_degrees() / self.aileron_norm_deg;
-        let drdr = input.rudder_rad.to_degrees() / self.rudder_norm_deg;
         let d = &self.damping;
-
-        let t = match packed {
+        match packed {
             Some(p) => {
                 let (ba, bb) = (p.alpha.bracket(a), p.beta.bracket(b));
                 let (bab, be) = (p.abs_beta.bracket(b.abs()), p.el.bracket(el));
                 let na = p.alpha.len;
-                TableValues {
+                let t = TableValues {
                     a1: PackedAero::lerp1(&p.a1, &ba),
                     ba: PackedAero::lerp2(&p.ba, na, &bb, &ba),
                     aba: PackedAero::lerp2(&p.aba, na, &bab, &ba),
                     ea: PackedAero::lerp2(&p.ea, na, &be, &ba),
-                }
+                };
+                let ea0 = if zero_el { PackedAero::lerp2(&p.ea, na, &p.el.bracket(0.0), &ba) } else { [f64::NAN; 2] };
+                (t, ea0)
             }
             None => {
                 // Each query is bracketed once per distinct axis (the tables of a file usually
@@ -274,14 +323,38 @@ impl AeroData {
                 let qab = Query::new(&self.cl.rows, b.abs());
                 let qel = Query::new(&self.cx.rows, el);
                 let one = [&d.cxq, &d.cyr, &d.cyp, &d.czq, &d.clr, &d.clp, &d.cmq, &d.cnr, &d.cnp, &self.cz0];
-                TableValues {
+                let t = TableValues {
                     a1: std::array::from_fn(|i| one[i].eval_q(&qa)),
                     ba: [&self.dlda, &self.dldr, &self.dnda, &self.dndr].map(|t| t.eval_q(&qb, &qa)),
                     aba: [&self.cl, &self.cn].map(|t| t.eval_q(&qab, &qa)),
                     ea: [&self.cx, &self.cm].map(|t| t.eval_q(&qel, &qa)),
-                }
+                };
+                let ea0 = if zero_el {
+                    let q0 = Query::new(&self.cx.rows, 0.0);
+                    [&self.cx, &self.cm].map(|t| t.eval_q(&q0, &qa))
+                } else {
+                    [f64::NAN; 2]
+                };
+                (t, ea0)
             }
-        };
+        }
+    }
+
+    /// The coefficient arithmetic on the tables `t` read at `input`.
+    fn build_up(
+        &self,
+        t: &TableValues,
+        input: &AeroInput,
+        span_m: f64,
+        chord_m: f64,
+        xcg_ref_chord: f64,
+        scale: &AeroScale,
+    ) -> AeroCoefficients {
+        let a = input.alpha_rad.to_degrees();
+        let b = input.beta_rad.to_degrees();
+        let el = input.elevator_rad.to_degrees();
+        let dail = input.aileron_rad.to_degrees() / self.aileron_norm_deg;
+        let drdr = input.rudder_rad.to_degrees() / self.rudder_norm_deg;
         let [cxq, cyr, cyp, czq, clr, clp, cmq, cnr, cnp, cz0] = t.a1;
         let [dlda, dldr, dnda, dndr] = t.ba;
         let odd = |v: f64| if b < 0.0 { -v } else { v };

@@ -316,7 +316,13 @@ impl Airframe {
     }
 
     fn coefficients_with(&self, s: &AirState, u: &Surfaces, xcg_chord: f64, cache: &TableCache) -> AeroCoefficients {
-        let input = AeroInput {
+        let g = &self.geometry;
+        let input = Self::aero_input(s, u, xcg_chord);
+        self.aero.coefficients_with(&input, g.span_m, g.chord_m, g.xcg_ref_chord, &self.aero_scale, cache.aero.as_ref())
+    }
+
+    fn aero_input(s: &AirState, u: &Surfaces, xcg_chord: f64) -> AeroInput {
+        AeroInput {
             vt_mps: s.vt_mps,
             alpha_rad: s.alpha_rad,
             beta_rad: s.beta_rad,
@@ -327,9 +333,7 @@ impl Airframe {
             aileron_rad: u.aileron_rad,
             rudder_rad: u.rudder_rad,
             xcg_chord,
-        };
-        let g = &self.geometry;
-        self.aero.coefficients_with(&input, g.span_m, g.chord_m, g.xcg_ref_chord, &self.aero_scale, cache.aero.as_ref())
+        }
     }
 
     /// Aerodynamic and propulsive loads at a state, surfaces and c.g.
@@ -340,17 +344,51 @@ impl Airframe {
     /// [`Airframe::loads`], bit for bit; `cache` must be this airframe's
     /// [`Airframe::table_cache`] (or the default, which reads and checks every table).
     pub(crate) fn loads_with(&self, s: &AirState, u: &Surfaces, xcg_chord: f64, cache: &TableCache) -> Loads {
-        let air = self.air_data(s.alt_m, s.vt_mps);
         let c = self.coefficients_with(s, u, xcg_chord, cache);
+        self.loads_from(s, c, cache)
+    }
+
+    /// The loads at `u` and the moment at zero deflection (bit for bit those of two
+    /// [`Airframe::loads`] calls), from one set of table look-ups, atmosphere and thrust, with
+    /// the control-derivative tables.
+    pub(crate) fn loads_split_with(
+        &self,
+        s: &AirState,
+        u: &Surfaces,
+        xcg_chord: f64,
+        cache: &TableCache,
+    ) -> (Loads, Vector3<f64>, aero::ControlSplit) {
         let g = &self.geometry;
-        let qs = air.qbar_pa * g.wing_area_m2;
+        let input = Self::aero_input(s, u, xcg_chord);
+        let split = self.aero.coefficients_split_with(
+            &input,
+            g.span_m,
+            g.chord_m,
+            g.xcg_ref_chord,
+            &self.aero_scale,
+            cache.aero.as_ref(),
+        );
+        let loads = self.loads_from(s, split.at_u, cache);
+        (loads, self.moment(loads.air.qbar_pa, &split.at_zero), split)
+    }
+
+    fn loads_from(&self, s: &AirState, c: AeroCoefficients, cache: &TableCache) -> Loads {
+        let air = self.air_data(s.alt_m, s.vt_mps);
+        let qs = air.qbar_pa * self.geometry.wing_area_m2;
         Loads {
             air,
             coefficients: c,
             thrust_n: self.engine.thrust_n_with(s.power_pct, s.alt_m, air.mach, cache.engine_shared),
             aero_force_b_n: qs * Vector3::new(c.cx, c.cy, c.cz),
-            moment_b_nm: Vector3::new(qs * g.span_m * c.cl, qs * g.chord_m * c.cm, qs * g.span_m * c.cn),
+            moment_b_nm: self.moment(air.qbar_pa, &c),
         }
+    }
+
+    /// The aerodynamic moment about the c.g., body axes, N·m, at dynamic pressure `qbar_pa`.
+    fn moment(&self, qbar_pa: f64, c: &AeroCoefficients) -> Vector3<f64> {
+        let g = &self.geometry;
+        let qs = qbar_pa * g.wing_area_m2;
+        Vector3::new(qs * g.span_m * c.cl, qs * g.chord_m * c.cm, qs * g.span_m * c.cn)
     }
 
     /// Body angular acceleration (rad/s²) from the body rates and the moment about
@@ -433,6 +471,54 @@ mod tests {
         *prepared.aero_scale_mut() = scaled.aero_scale;
         assert_eq!(prepared.loads(&s, &u, 0.3), scaled.loads(&s, &u, 0.3));
         assert_eq!(prepared.strict_feedback(&s, &u, 0.3), scaled.strict_feedback(&s, &u, 0.3));
+    }
+
+    #[test]
+    fn the_split_build_up_is_two_loads_calls_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(12);
+        let scales = [AeroScale::default(), AeroScale { overall: 2.0, force: 0.7, moment: 1.3, control: 0.9 }];
+        for scale in scales {
+            let a = Airframe::f16().with_aero_scales(scale);
+            for cache in [a.table_cache(), TableCache::default()] {
+                for _ in 0..500 {
+                    let s = AirState {
+                        vt_mps: rng.random_range(60.0..400.0),
+                        alpha_rad: rng.random_range(-25f64..60.0).to_radians(),
+                        beta_rad: rng.random_range(-40f64..40.0).to_radians(),
+                        phi_rad: 0.0,
+                        theta_rad: 0.0,
+                        p_radps: rng.random_range(-2.0..2.0),
+                        q_radps: rng.random_range(-1.0..1.0),
+                        r_radps: rng.random_range(-1.0..1.0),
+                        alt_m: rng.random_range(-300.0..16_000.0),
+                        power_pct: rng.random_range(0.0..100.0),
+                    };
+                    let u = Surfaces {
+                        aileron_rad: rng.random_range(-30f64..30.0).to_radians(),
+                        elevator_rad: rng.random_range(-30f64..30.0).to_radians(),
+                        rudder_rad: rng.random_range(-35f64..35.0).to_radians(),
+                    };
+                    let xcg = rng.random_range(0.2..0.45);
+                    let (loads, zero_moment, split) = a.loads_split_with(&s, &u, xcg, &cache);
+                    assert_eq!(loads, a.loads(&s, &u, xcg));
+                    assert_eq!(zero_moment, a.loads(&s, &Surfaces::default(), xcg).moment_b_nm);
+                    let (ad, el) = (&a.aero, u.elevator_rad.to_degrees());
+                    let (bd, al) = (s.beta_rad.to_degrees(), s.alpha_rad.to_degrees());
+                    assert_eq!(
+                        [split.dlda, split.dldr, split.dnda, split.dndr, split.cm_el, split.cm_zero_el],
+                        [
+                            ad.dlda.eval(bd, al),
+                            ad.dldr.eval(bd, al),
+                            ad.dnda.eval(bd, al),
+                            ad.dndr.eval(bd, al),
+                            ad.cm.eval(el, al),
+                            ad.cm.eval(0.0, al)
+                        ]
+                    );
+                }
+            }
+        }
     }
 
     #[test]

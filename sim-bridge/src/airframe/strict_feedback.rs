@@ -9,6 +9,8 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+use super::aero::ControlSplit;
+use super::wind::Trig;
 use super::{AirState, Airframe, Surfaces, TableCache, WindAxes};
 
 /// f1, g1, g1⁻¹, f2, g2 at one state (SI, rad).
@@ -31,7 +33,11 @@ pub struct StrictFeedback {
 /// g1(α, β).
 pub fn g1(alpha: f64, beta: f64) -> Matrix3<f64> {
     let (sa, ca) = alpha.sin_cos();
-    let (cb, tb) = (beta.cos(), beta.tan());
+    g1_from(sa, ca, beta.cos(), beta.tan())
+}
+
+/// g1 from sin α, cos α, cos β and tan β.
+fn g1_from(sa: f64, ca: f64, cb: f64, tb: f64) -> Matrix3<f64> {
     Matrix3::new(-ca * tb, 1.0, -sa * tb, sa, 0.0, -ca, ca / cb, 0.0, sa / cb)
 }
 
@@ -39,16 +45,21 @@ pub fn g1(alpha: f64, beta: f64) -> Matrix3<f64> {
 pub fn g1_inv(alpha: f64, beta: f64) -> Matrix3<f64> {
     let (sa, ca) = alpha.sin_cos();
     let (sb, cb) = beta.sin_cos();
+    g1_inv_from(sa, ca, sb, cb)
+}
+
+/// g1⁻¹ from the sines and cosines of α and β.
+fn g1_inv_from(sa: f64, ca: f64, sb: f64, cb: f64) -> Matrix3<f64> {
     Matrix3::new(0.0, sa, ca * cb, 1.0, 0.0, sb, 0.0, -ca, sa * cb)
 }
 
 impl Airframe {
-    /// Secant slope of CM in δe (per deg) at (α, δe), deg: [CM(α, δe) − CM(α, 0)]/δe;
-    /// at δe = 0 the mean of the two one-sided slopes.
-    fn cm_elevator_slope_per_deg(&self, alpha_deg: f64, el_deg: f64) -> f64 {
+    /// Secant slope of CM in δe (per deg) at (α, δe), deg: [CM(α, δe) − CM(α, 0)]/δe, from
+    /// the table values `split` read; at δe = 0 the mean of the two one-sided slopes.
+    fn cm_elevator_slope_per_deg(&self, alpha_deg: f64, el_deg: f64, split: &ControlSplit) -> f64 {
         let cm = &self.aero.cm;
         if el_deg.abs() > 1e-9 {
-            (cm.eval(el_deg, alpha_deg) - cm.eval(0.0, alpha_deg)) / el_deg
+            (split.cm_el - split.cm_zero_el) / el_deg
         } else {
             let h = 1e-3;
             (cm.eval(h, alpha_deg) - cm.eval(-h, alpha_deg)) / (2.0 * h)
@@ -69,14 +80,15 @@ impl Airframe {
         xcg_chord: f64,
         cache: &TableCache,
     ) -> StrictFeedback {
-        let loads = self.loads_with(s, u, xcg_chord, cache);
-        let wind = WindAxes::new(s, &loads);
+        let (loads, zero_moment, split) = self.loads_split_with(s, u, xcg_chord, cache);
+        // one set of sines and cosines for the wind axes, f1, g1 and g1⁻¹
+        let trig = Trig::new(s.alpha_rad, s.beta_rad, s.phi_rad, s.theta_rad);
+        let wind = WindAxes::with_trig(s, &loads, &trig);
         let m = self.mass.mass_kg;
         let g = self.mass.gravity_mps2;
         let v = s.vt_mps;
         let t = loads.thrust_n;
-        let (sa, ca) = s.alpha_rad.sin_cos();
-        let (sb, cb) = s.beta_rad.sin_cos();
+        let (sa, ca, sb, cb) = (trig.sa, trig.ca, trig.sb, trig.cb);
         let tb = sb / cb;
         let (sm, cm) = wind.mu_rad.sin_cos();
         let (sg, cg) = wind.gamma_rad.sin_cos();
@@ -90,8 +102,7 @@ impl Airframe {
         );
 
         // f2: the moment equations at zero deflections.
-        let zero = self.loads(s, &Surfaces::default(), xcg_chord);
-        let f2 = self.angular_acceleration(&s.omega_b(), &zero.moment_b_nm);
+        let f2 = self.angular_acceleration(&s.omega_b(), &zero_moment);
 
         // g2: control effectiveness, per rad of deflection.
         let geo = &self.geometry;
@@ -100,15 +111,15 @@ impl Airframe {
         let qs = loads.air.qbar_pa * geo.wing_area_m2;
         let (qsb, qsc) = (qs * geo.span_m, qs * geo.chord_m);
         let dx = geo.xcg_ref_chord - xcg_chord;
-        let (a_deg, b_deg) = (s.alpha_rad.to_degrees(), s.beta_rad.to_degrees());
+        let a_deg = s.alpha_rad.to_degrees();
         let cbar_b = geo.chord_m / geo.span_m;
-        let la = k * qsb / ad.aileron_norm_deg * ad.dlda.eval(b_deg, a_deg);
-        let lr = k * qsb / ad.rudder_norm_deg * ad.dldr.eval(b_deg, a_deg);
-        let na = k * qsb / ad.aileron_norm_deg * (ad.dnda.eval(b_deg, a_deg) - ad.cy_aileron * dx * cbar_b);
-        let nr = k * qsb / ad.rudder_norm_deg * (ad.dndr.eval(b_deg, a_deg) - ad.cy_rudder * dx * cbar_b);
+        let la = k * qsb / ad.aileron_norm_deg * split.dlda;
+        let lr = k * qsb / ad.rudder_norm_deg * split.dldr;
+        let na = k * qsb / ad.aileron_norm_deg * (split.dnda - ad.cy_aileron * dx * cbar_b);
+        let nr = k * qsb / ad.rudder_norm_deg * (split.dndr - ad.cy_rudder * dx * cbar_b);
         let me = k
             * qsc
-            * (self.cm_elevator_slope_per_deg(a_deg, u.elevator_rad.to_degrees())
+            * (self.cm_elevator_slope_per_deg(a_deg, u.elevator_rad.to_degrees(), &split)
                 + ad.cz_elevator / ad.cz_elevator_norm_deg * dx);
         let c = &self.inertia;
         let g2 = Matrix3::new(
@@ -122,7 +133,8 @@ impl Airframe {
             0.0,
             c.c4 * lr + c.c9 * nr,
         );
-        StrictFeedback { f1, g1: g1(s.alpha_rad, s.beta_rad), g1_inv: g1_inv(s.alpha_rad, s.beta_rad), f2, g2, wind }
+        let g1 = g1_from(sa, ca, cb, s.beta_rad.tan());
+        StrictFeedback { f1, g1, g1_inv: g1_inv_from(sa, ca, sb, cb), f2, g2, wind }
     }
 }
 

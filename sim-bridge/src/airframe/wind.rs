@@ -32,10 +32,10 @@ pub struct WindAxes {
 /// state (bit-identical to each formula taking them itself).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Trig {
-    sa: f64,
-    ca: f64,
-    sb: f64,
-    cb: f64,
+    pub(crate) sa: f64,
+    pub(crate) ca: f64,
+    pub(crate) sb: f64,
+    pub(crate) cb: f64,
     sp: f64,
     cp: f64,
     st: f64,
