@@ -291,7 +291,7 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
     ) -> Result<SVector<f64, N>, StepError> {
         // The weights of the last good step, put back if this one faults (a copy of fixed-size
         // matrices: no allocation).
-        let kept = self.weights;
+        let kept: [SMatrix<f64, L, N>; B] = std::array::from_fn(|i| *self.weights[i].weights());
         if self.initialized {
             if !(dt.is_finite() && dt >= 0.0) {
                 return Err(StepError::InvalidDt { dt });
@@ -349,8 +349,10 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
             self.faults += 1;
             self.reset_filters();
             self.status = CfbsStatus::default();
-            if kept.iter().all(|w| w.weights().iter().all(|v| v.is_finite())) {
-                self.weights = kept;
+            if kept.iter().all(|w| w.iter().all(|v| v.is_finite())) {
+                for (a, w) in self.weights.iter_mut().zip(kept) {
+                    a.set_weights(w);
+                }
             } else {
                 self.weights.iter_mut().for_each(Adaptation::reset);
             }

@@ -46,9 +46,12 @@ pub struct Prefilter<const N: usize> {
     y_dot: SVector<f64, N>,
     /// Command held since the previous call.
     r_prev: SVector<f64, N>,
-    /// dt for which `phi` is valid (NaN: not computed).
+    /// dt for which `phi` and `decay` are valid (NaN: not computed).
     phi_dt: f64,
+    /// Second order: the transition matrix over dt, per channel.
     phi: [[[f64; 2]; 2]; N],
+    /// First order: e^{−dt/τ} per channel.
+    decay: SVector<f64, N>,
 }
 
 impl<const N: usize> Prefilter<N> {
@@ -68,6 +71,7 @@ impl<const N: usize> Prefilter<N> {
             r_prev: SVector::zeros(),
             phi_dt: f64::NAN,
             phi: [[[0.0; 2]; 2]; N],
+            decay: SVector::zeros(),
         })
     }
 
@@ -120,20 +124,21 @@ impl<const N: usize> Prefilter<N> {
     /// the previous command held, then takes `r` as the new command. Returns (y_c, ẏ_c).
     pub fn step(&mut self, r: &SVector<f64, N>, dt: f64) -> (SVector<f64, N>, SVector<f64, N>) {
         if dt > 0.0 {
+            // the step factors of both kinds, computed when dt changes (a fixed-rate loop: once)
+            if self.phi_dt.to_bits() != dt.to_bits() {
+                for ch in 0..N {
+                    self.phi[ch] = second_order_transition(1.0 / self.tau[ch], 1.0, dt);
+                    self.decay[ch] = (-dt / self.tau[ch]).exp();
+                }
+                self.phi_dt = dt;
+            }
             match self.kind {
                 PrefilterKind::FirstOrder => {
                     for ch in 0..N {
-                        let decay = (-dt / self.tau[ch]).exp();
-                        self.y[ch] = self.r_prev[ch] + (self.y[ch] - self.r_prev[ch]) * decay;
+                        self.y[ch] = self.r_prev[ch] + (self.y[ch] - self.r_prev[ch]) * self.decay[ch];
                     }
                 }
                 PrefilterKind::SecondOrder => {
-                    if self.phi_dt.to_bits() != dt.to_bits() {
-                        for ch in 0..N {
-                            self.phi[ch] = second_order_transition(1.0 / self.tau[ch], 1.0, dt);
-                        }
-                        self.phi_dt = dt;
-                    }
                     for ch in 0..N {
                         let p = self.phi[ch];
                         let e = self.y[ch] - self.r_prev[ch];
