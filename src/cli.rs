@@ -119,7 +119,9 @@ pub enum Cmd {
         /// built-in defaults).
         #[arg(long)]
         params: Option<PathBuf>,
-        /// Which controller to tune (the other one is not flown).
+        /// Which controller to tune (no other is flown). indi tunes the INDI baseline in the
+        /// controller's parameter names (its outer loop, rate gains and command filter are
+        /// k1, k2 and ω): its file flies with --baseline indi, not as the CFBS's defaults.
         #[arg(long, value_enum, default_value_t = TuneController::Cfbs)]
         controller: TuneController,
         /// A parameter to tune, repeatable, in search order (default: cfbs CFBS_K1_A/B/M,
@@ -315,6 +317,9 @@ pub enum TuneController {
     Cfbs,
     /// The PID baseline (PID_* gains).
     Pid,
+    /// The INDI baseline (parameter-table names: its k1, k2 and ω; the file it writes flies
+    /// with --baseline indi).
+    Indi,
 }
 
 /// `cfbs tune --cost` values.
@@ -734,6 +739,7 @@ fn cmd_tune(a: TuneArgs, out: &mut impl Write) -> Result<(), CliError> {
     let controller = match a.controller {
         TuneController::Cfbs => Controller::Cfbs,
         TuneController::Pid => Controller::Pid,
+        TuneController::Indi => Controller::Indi,
     };
     if a.rounds == 0 {
         return Err(CliError::Usage("--rounds must be at least 1".into()));

@@ -185,6 +185,51 @@ fn pid_tune_moves_one_gain_and_the_campaign_flies_the_tuned_pid() {
 }
 
 #[test]
+fn indi_tune_flies_indi_and_its_file_flies_the_indi_baseline() {
+    let (dir, _) = setup();
+    let tune = |controller: &str, out: &str| {
+        let args = [
+            "tune",
+            "tiny.toml",
+            "--controller",
+            controller,
+            "--rounds",
+            "1",
+            "--tune",
+            "CFBS_K2_Q",
+            "--jobs",
+            "1",
+            "--out",
+            out,
+            "--json",
+        ];
+        let (code, out, err) = cfbs(dir.path(), &args);
+        assert_eq!(code, 0, "{err}");
+        json(&out)
+    };
+    let (indi, cf) = (tune("indi", "indi.toml"), tune("cfbs", "cfbs.toml"));
+    assert_eq!(indi["controller"], "indi");
+    assert!(indi["final_cost"].as_f64() <= indi["start_cost"].as_f64());
+    // the same start settings, flown by another controller: other figures
+    assert_ne!(indi["start"], cf["start"], "indi tuning flew the cfbs");
+    let tuned = indi["values"]["CFBS_K2_Q"]["final"].as_f64().expect("final");
+    let s = cfbs::params::load_with_pid(&dir.path().join("indi.toml")).expect("the file loads").0;
+    assert_eq!(s.k2[1], tuned);
+
+    // the file flies the INDI baseline: with it the indi figures move (when the gain moved)
+    let run = |params: Option<&str>, out: &str| {
+        let mut args = vec!["scenario", "run", "short.toml", "--baseline", "indi", "--json", "--out", out];
+        args.extend(params.map(|p| ["--params", p]).into_iter().flatten());
+        let (code, out, err) = cfbs(dir.path(), &args);
+        assert_eq!(code, 0, "{err}");
+        json(&out)
+    };
+    if tuned != cfbs::control::aircraft::AircraftSettings::default().k2[1] {
+        assert_ne!(run(None, "base")["baselines"], run(Some("indi.toml"), "with")["baselines"]);
+    }
+}
+
+#[test]
 fn refusals_exit_non_zero_and_write_nothing() {
     let (dir, _) = setup();
     std::fs::write(dir.path().join("bad.toml"), "name = \"bad\"\nseed = 1\nscenarios = [\"nope.toml\"]\n")

@@ -105,6 +105,10 @@ pub enum Controller {
     Cfbs,
     /// The PID baseline (the PID gains, [`crate::params::pid`]).
     Pid,
+    /// The INDI baseline, tuned in the controller's own parameters (its outer loop, rate
+    /// gains and command filter are the CFBS's k1, k2 and ω): the file it writes is INDI's,
+    /// flown with `--params <file> --baseline indi`, not the CFBS's defaults.
+    Indi,
 }
 
 impl Controller {
@@ -113,6 +117,7 @@ impl Controller {
         match self {
             Controller::Cfbs => Baseline::None,
             Controller::Pid => Baseline::Pid,
+            Controller::Indi => Baseline::Indi,
         }
     }
 
@@ -180,7 +185,7 @@ impl Tunable {
 /// the controller's own, numeric (not a flag or a choice), above 0 at `start`, each once.
 pub fn resolve(controller: Controller, names: &[String], start: &Point) -> Result<Vec<Tunable>, TuneError> {
     let defaults: Vec<String> = match controller {
-        Controller::Cfbs => DEFAULT_CFBS.iter().map(|s| s.to_string()).collect(),
+        Controller::Cfbs | Controller::Indi => DEFAULT_CFBS.iter().map(|s| s.to_string()).collect(),
         Controller::Pid => DEFAULT_PID.iter().map(|s| s.to_string()).collect(),
     };
     let names = if names.is_empty() { &defaults[..] } else { names };
@@ -188,9 +193,9 @@ pub fn resolve(controller: Controller, names: &[String], start: &Point) -> Resul
     let mut out: Vec<Tunable> = Vec::new();
     for name in names {
         let t = match (controller, params::find(name), pid_params::find(name)) {
-            (Controller::Cfbs, Some((_, d)), _) => Tunable::Cfbs(d),
+            (Controller::Cfbs | Controller::Indi, Some((_, d)), _) => Tunable::Cfbs(d),
             (Controller::Pid, _, Some(d)) => Tunable::Pid(d),
-            (Controller::Cfbs, None, Some(_)) => {
+            (Controller::Cfbs | Controller::Indi, None, Some(_)) => {
                 return refuse(format!("--tune {name}: a PID gain; tune it with --controller pid"))
             }
             (Controller::Pid, Some(_), None) => {
@@ -520,7 +525,14 @@ pub fn render(c: &Campaign, opts: &TuneOptions, r: &TuneResult) -> String {
     for ch in &r.changes {
         let _ = writeln!(title, "{}: {} -> {}", ch.name, ch.start, ch.last);
     }
-    title.push_str("Made with `cfbs tune`; fly it with `cfbs campaign run <campaign> --params <this file>`.");
+    title.push_str(match opts.controller {
+        Controller::Indi => {
+            "Made with `cfbs tune --controller indi`: INDI's gains in the controller's names, not the CFBS's \
+             defaults; fly it with `cfbs scenario run <scenario> --baseline indi --params <this file>` or a campaign \
+             whose controllers are [\"indi\"]."
+        }
+        _ => "Made with `cfbs tune`; fly it with `cfbs campaign run <campaign> --params <this file>`.",
+    });
     params::render_with_pid(&r.best.settings, &r.best.pid, &title)
 }
 

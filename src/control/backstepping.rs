@@ -68,7 +68,17 @@ use super::ConfigError;
 /// Wraps an angle (rad) to (−π, π].
 pub fn wrap_pi(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
-    let r = a.rem_euclid(TAU);
+    // rem_euclid without its (software) fmod where |a| < 2π, the usual case: there a % 2π is a,
+    // so this is rem_euclid bit for bit
+    let r = if a.abs() < TAU {
+        if a < 0.0 {
+            a + TAU
+        } else {
+            a
+        }
+    } else {
+        a.rem_euclid(TAU)
+    };
     if r > PI {
         r - TAU
     } else {
@@ -184,6 +194,9 @@ pub enum StepError {
 pub struct Cfbs<const B: usize, const N: usize, const I: usize, const L: usize> {
     k: [SVector<f64, N>; B],
     rbf: [Rbf<I, L>; B],
+    /// `shared_rbf[i]`: block i's network is block i−1's (then, with the same input, so is
+    /// the basis). Fixed at construction, as the networks are.
+    shared_rbf: [bool; B],
     weights: [Adaptation<L, N>; B],
     /// `filters[i]` produces x_ic for i ≥ 1; `filters[0]` is unused.
     filters: [CommandFilter<N>; B],
@@ -231,6 +244,7 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
         Ok(Self {
             k: cfg.blocks.map(|b| b.k),
             rbf: cfg.blocks.map(|b| b.rbf),
+            shared_rbf: std::array::from_fn(|i| i > 0 && cfg.blocks[i].rbf == cfg.blocks[i - 1].rbf),
             weights,
             filters,
             comp: [Compensator::new(); B],
@@ -321,8 +335,7 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
             let z = x_tilde - xi;
             // stored for the next interval's update (irrelevant if this step faults: reset)
             // (block i's network often sees block i−1's input through the same basis: reuse it)
-            self.zeta_prev[i] = if i > 0 && input.nn_input[i] == input.nn_input[i - 1] && self.rbf[i] == self.rbf[i - 1]
-            {
+            self.zeta_prev[i] = if self.shared_rbf[i] && input.nn_input[i] == input.nn_input[i - 1] {
                 self.zeta_prev[i - 1]
             } else {
                 self.rbf[i].basis(&input.nn_input[i])
@@ -976,6 +989,21 @@ mod tests {
         assert_eq!(wrap_pi(PI), PI);
         assert!((wrap_pi(-PI) - PI).abs() < 1e-15);
         assert!((wrap_pi(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-15);
+        // the fast path is rem_euclid's result bit for bit, at and around its edges too
+        let by_rem = |a: f64| {
+            let r = a.rem_euclid(std::f64::consts::TAU);
+            if r > PI {
+                r - std::f64::consts::TAU
+            } else {
+                r
+            }
+        };
+        let edges = [0.0, -0.0, 1e-300, -1e-300, PI, -PI, std::f64::consts::TAU, -std::f64::consts::TAU];
+        let near = edges.iter().flat_map(|&e: &f64| [e, e.next_up(), e.next_down()]);
+        for a in near.chain((-4000..4000).map(|i| i as f64 * 0.003_7)) {
+            assert_eq!(wrap_pi(a).to_bits(), by_rem(a).to_bits(), "{a:e}");
+        }
+        assert!(wrap_pi(f64::NAN).is_nan());
         let mut c = small_controller();
         c.set_wrap_mask([false, true]);
         let x = [V2::new(0.0, PI - 0.01), V2::zeros()];
