@@ -295,6 +295,8 @@ impl AeroData {
     }
 
     /// The tables at `input`, and (when `zero_el`) cx and cm at zero elevator (else NaN).
+    /// Inlined, so that the simulator's single build-up compiles without the zero-elevator look-up.
+    #[inline(always)]
     fn table_values(&self, input: &AeroInput, packed: Option<&PackedAero>, zero_el: bool) -> (TableValues, [f64; 2]) {
         let a = input.alpha_rad.to_degrees();
         let b = input.beta_rad.to_degrees();
@@ -341,6 +343,7 @@ impl AeroData {
     }
 
     /// The coefficient arithmetic on the tables `t` read at `input`.
+    #[inline(always)]
     fn build_up(
         &self,
         t: &TableValues,
