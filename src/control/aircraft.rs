@@ -101,6 +101,12 @@ pub struct AircraftSettings {
     pub effectiveness_max: f64,
     /// σ-leak of θ̂ towards 1, 1/s.
     pub effectiveness_sigma: f64,
+    /// Adaptive bias of the first block, gain Γb, 1/s²: b̂1 is added to the nominal f1 and
+    /// learns ḃ1 = Γb z1 (the constant part of Δ1, without σ1's leak; V₁ += ½ b̃ᵀb̃/Γb), within
+    /// ±`bias1_max_radps` (projection); frozen with the networks. 0 = off (the paper).
+    pub bias1_gain: f64,
+    /// Bound on each channel of b̂1, rad/s.
+    pub bias1_max_radps: f64,
     /// The last block: the paper's backstepping step, or incremental NDI (the `indi` baseline).
     pub inner_loop: InnerLoop,
     /// The surface actuators the controller assumes: first-order bandwidth, rad/s (0 = none:
@@ -178,6 +184,8 @@ impl AircraftSettings {
             effectiveness_min: 0.3,
             effectiveness_max: 3.0,
             effectiveness_sigma: 0.0,
+            bias1_gain: 0.0,
+            bias1_max_radps: 0.5,
             inner_loop: InnerLoop::Backstepping,
             actuator_bandwidth_radps: 0.0,
             actuator_rate_degps: 60.0,
@@ -358,6 +366,8 @@ pub struct AircraftController {
     power_pct: f64,
     /// Control-effectiveness estimate θ̂ per surface (kept across filter resets).
     theta: Vector3<f64>,
+    /// The first block's adaptive bias b̂1, rad/s (kept across filter resets).
+    bias1: Vector3<f64>,
     /// The nominal g2 and the surfaces of the last step, for θ̂'s update.
     last_g2: Option<(nalgebra::Matrix3<f64>, Vector3<f64>)>,
     /// INDI: the filtered body rates and surfaces, and the filtered rates of the last step.
@@ -435,6 +445,7 @@ impl AircraftController {
             airspeed_integral: 0.0,
             power_pct,
             theta: Vector3::repeat(1.0),
+            bias1: Vector3::zeros(),
             last_g2: None,
             indi: None,
             initialized: false,
@@ -623,6 +634,7 @@ impl AircraftController {
         self.indi = None;
         self.airspeed_integral = 0.0;
         self.theta = Vector3::repeat(1.0);
+        self.bias1 = Vector3::zeros();
         self.oscillation_peaks = [Vector3::zeros(); 2];
         self.last_g2 = None;
         self.initialized = false;
@@ -631,6 +643,11 @@ impl AircraftController {
     /// The control-effectiveness estimate θ̂.
     pub fn effectiveness(&self) -> &Vector3<f64> {
         &self.theta
+    }
+
+    /// The first block's adaptive bias b̂1, rad/s.
+    pub fn bias1(&self) -> &Vector3<f64> {
+        &self.bias1
     }
 
     /// θ̂ over the last interval (Lyapunov redesign of the last block, see [`AircraftSettings`]):
@@ -646,6 +663,18 @@ impl AircraftController {
         let next = self.theta + drive * (s.effectiveness_gain * dt);
         if next.iter().all(|v| v.is_finite()) {
             self.theta = next.map(|v| v.clamp(s.effectiveness_min, s.effectiveness_max));
+        }
+    }
+
+    /// b̂1 over the last interval: ḃ1 = Γb z1, each channel within ±b_max; frozen with the networks.
+    fn update_bias(&mut self, z1: &Vector3<f64>, dt: f64) {
+        let s = &self.settings;
+        if s.bias1_gain == 0.0 || self.core.is_frozen() {
+            return;
+        }
+        let next = self.bias1 + z1 * (s.bias1_gain * dt);
+        if next.iter().all(|v| v.is_finite()) {
+            self.bias1 = next.map(|v| v.clamp(-s.bias1_max_radps, s.bias1_max_radps));
         }
     }
 
@@ -720,12 +749,17 @@ impl AircraftController {
             self.reference.step(sp, &x1, m.vt_mps, !self.initialized, advance);
 
         if let Some(dt) = advance {
-            let z2 = self.core.status().z[1];
-            self.update_effectiveness(&z2, dt);
+            let z = self.core.status().z;
+            self.update_effectiveness(&z[1], dt);
+            self.update_bias(&z[0], dt);
         }
         // the last block flies g2 = g2n·diag(θ̂): u = diag(θ̂)⁻¹ g2n⁻¹ v
         let g2 = model.g2 * nalgebra::Matrix3::from_diagonal(&self.theta);
-        let bm = BlockModel { f: [model.f1, model.f2], g: [model.g1, g2], g_inv: [model.g1_inv, inverse_or_nan(&g2)] };
+        let bm = BlockModel {
+            f: [model.f1 + self.bias1, model.f2],
+            g: [model.g1, g2],
+            g_inv: [model.g1_inv, inverse_or_nan(&g2)],
+        };
         let input =
             CfbsInput { x: [x1, x2], yc, yc_dot, nn_input: self.nn_inputs(m, &x1, &x2), u_applied: self.u_surface };
         let step_dt = if self.initialized { dt } else { 0.0 };
@@ -803,6 +837,8 @@ impl AircraftController {
 fn check_effectiveness(s: &AircraftSettings) -> Result<(), ConfigError> {
     check_non_negative(s.effectiveness_gain, "effectiveness gain")?;
     check_non_negative(s.effectiveness_sigma, "effectiveness sigma")?;
+    check_non_negative(s.bias1_gain, "first-block bias gain")?;
+    check_positive(s.bias1_max_radps, "first-block bias bound")?;
     if !(s.effectiveness_min > 0.0
         && s.effectiveness_min <= 1.0
         && s.effectiveness_max >= 1.0
@@ -901,6 +937,36 @@ mod tests {
             alt_m: 3048.0,
         };
         (c, m)
+    }
+
+    #[test]
+    fn the_first_block_bias_integrates_z1_within_its_bound_and_freezes_with_the_networks() {
+        let (_, m) = level();
+        let a = Airframe::f16();
+        let trim = TrimPoint { surfaces: Surfaces::default(), throttle: 0.14 };
+        let fly = |gain: f64, frozen: bool, steps: usize| {
+            let s = AircraftSettings { bias1_gain: gain, bias1_max_radps: 0.05, ..AircraftSettings::default() };
+            let mut c = AircraftController::new(s, &a, trim).expect("controller");
+            c.set_adaptation_frozen(frozen);
+            // α held 1° below a command of 3.12°: x̃1α = α − yc < 0, so z1α < 0 after the first step
+            let sp = sp(0.037f64.to_degrees() + 1.0, 0.0, 238.9);
+            let mut z_sum = 0.0;
+            for _ in 0..steps {
+                c.update(&m, &sp, 0.005);
+                z_sum += c.status().core.z[0][0] * 0.005;
+            }
+            (*c.bias1(), z_sum)
+        };
+        assert_eq!(fly(0.0, false, 20).0, Vector3::zeros(), "off by default");
+        assert_eq!(fly(2.0, true, 20).0, Vector3::zeros(), "frozen with the networks");
+        // ḃ = Γb z1, each interval with the z1 of the step before it (the last step's z1 is not
+        // integrated yet): 0 > b̂ ≥ 2 Σ z1 dt
+        let (b, z_sum) = fly(2.0, false, 4);
+        assert!(b[0] < 0.0 && b[0] >= 2.0 * z_sum, "{b} vs 2 × {z_sum}");
+        // bounded by the projection
+        assert_eq!(fly(2.0, false, 2000).0[0], -0.05);
+        let bad = AircraftSettings { bias1_gain: -1.0, ..AircraftSettings::default() };
+        assert!(AircraftController::new(bad, &a, trim).is_err());
     }
 
     #[test]

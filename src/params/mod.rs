@@ -395,6 +395,24 @@ fn build() -> Vec<ParamDef> {
             |s, v| s.xcg = v
         ),
         p!(
+            "CFBS_B1_GAIN",
+            0.0,
+            100.0,
+            "1/s^2",
+            "First-block adaptive bias: gain of b1' = gain x z1, added to the nominal f1 (0 = off)",
+            |s| s.bias1_gain,
+            |s, v| s.bias1_gain = v
+        ),
+        p!(
+            "CFBS_B1_MAX",
+            0.001,
+            10.0,
+            "rad/s",
+            "First-block adaptive bias: bound on each channel (projection)",
+            |s| s.bias1_max_radps,
+            |s, v| s.bias1_max_radps = v
+        ),
+        p!(
             "CFBS_TH_GAIN",
             0.0,
             1000.0,
