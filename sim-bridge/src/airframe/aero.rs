@@ -269,7 +269,7 @@ impl AeroData {
         scale: &AeroScale,
         packed: Option<&PackedAero>,
     ) -> AeroCoefficients {
-        let t = self.table_values(input, packed, false).0;
+        let t = self.table_values(input, packed);
         self.build_up(&t, input, span_m, chord_m, xcg_ref_chord, scale)
     }
 
@@ -285,7 +285,8 @@ impl AeroData {
         scale: &AeroScale,
         packed: Option<&PackedAero>,
     ) -> ControlSplit {
-        let (t, ea0) = self.table_values(input, packed, true);
+        let t = self.table_values(input, packed);
+        let ea0 = self.elevator_tables(input.alpha_rad.to_degrees(), 0.0, packed);
         let at_u = self.build_up(&t, input, span_m, chord_m, xcg_ref_chord, scale);
         let zero = AeroInput { elevator_rad: 0.0, aileron_rad: 0.0, rudder_rad: 0.0, ..*input };
         let t0 = TableValues { ea: ea0, ..t };
@@ -294,10 +295,9 @@ impl AeroData {
         ControlSplit { at_u, at_zero, dlda, dldr, dnda, dndr, cm_el: t.ea[1], cm_zero_el: ea0[1] }
     }
 
-    /// The tables at `input`, and (when `zero_el`) cx and cm at zero elevator (else NaN).
-    /// Inlined, so that the simulator's single build-up compiles without the zero-elevator look-up.
+    /// The tables at `input`. Inlined, so that the simulator's single build-up compiles as one.
     #[inline(always)]
-    fn table_values(&self, input: &AeroInput, packed: Option<&PackedAero>, zero_el: bool) -> (TableValues, [f64; 2]) {
+    fn table_values(&self, input: &AeroInput, packed: Option<&PackedAero>) -> TableValues {
         let a = input.alpha_rad.to_degrees();
         let b = input.beta_rad.to_degrees();
         let el = input.elevator_rad.to_degrees();
@@ -307,14 +307,12 @@ impl AeroData {
                 let (ba, bb) = (p.alpha.bracket(a), p.beta.bracket(b));
                 let (bab, be) = (p.abs_beta.bracket(b.abs()), p.el.bracket(el));
                 let na = p.alpha.len;
-                let t = TableValues {
+                TableValues {
                     a1: PackedAero::lerp1(&p.a1, &ba),
                     ba: PackedAero::lerp2(&p.ba, na, &bb, &ba),
                     aba: PackedAero::lerp2(&p.aba, na, &bab, &ba),
                     ea: PackedAero::lerp2(&p.ea, na, &be, &ba),
-                };
-                let ea0 = if zero_el { PackedAero::lerp2(&p.ea, na, &p.el.bracket(0.0), &ba) } else { [f64::NAN; 2] };
-                (t, ea0)
+                }
             }
             None => {
                 // Each query is bracketed once per distinct axis (the tables of a file usually
@@ -325,19 +323,23 @@ impl AeroData {
                 let qab = Query::new(&self.cl.rows, b.abs());
                 let qel = Query::new(&self.cx.rows, el);
                 let one = [&d.cxq, &d.cyr, &d.cyp, &d.czq, &d.clr, &d.clp, &d.cmq, &d.cnr, &d.cnp, &self.cz0];
-                let t = TableValues {
+                TableValues {
                     a1: std::array::from_fn(|i| one[i].eval_q(&qa)),
                     ba: [&self.dlda, &self.dldr, &self.dnda, &self.dndr].map(|t| t.eval_q(&qb, &qa)),
                     aba: [&self.cl, &self.cn].map(|t| t.eval_q(&qab, &qa)),
                     ea: [&self.cx, &self.cm].map(|t| t.eval_q(&qel, &qa)),
-                };
-                let ea0 = if zero_el {
-                    let q0 = Query::new(&self.cx.rows, 0.0);
-                    [&self.cx, &self.cm].map(|t| t.eval_q(&q0, &qa))
-                } else {
-                    [f64::NAN; 2]
-                };
-                (t, ea0)
+                }
+            }
+        }
+    }
+
+    /// The tables over (elevator, α), cx and cm, at `el_deg` and `alpha_deg`.
+    fn elevator_tables(&self, alpha_deg: f64, el_deg: f64, packed: Option<&PackedAero>) -> [f64; 2] {
+        match packed {
+            Some(p) => PackedAero::lerp2(&p.ea, p.alpha.len, &p.el.bracket(el_deg), &p.alpha.bracket(alpha_deg)),
+            None => {
+                let (qa, qel) = (Query::new(&self.cx.cols, alpha_deg), Query::new(&self.cx.rows, el_deg));
+                [&self.cx, &self.cm].map(|t| t.eval_q(&qel, &qa))
             }
         }
     }
