@@ -421,33 +421,39 @@ impl Airframe {
 mod tests {
     use super::*;
 
+    /// A state, deflections and c.g. inside and outside the grids (extrapolation), both signs
+    /// of β.
+    fn random_point(rng: &mut impl rand::Rng) -> (AirState, Surfaces, f64) {
+        let s = AirState {
+            vt_mps: rng.random_range(60.0..400.0),
+            alpha_rad: rng.random_range(-25f64..60.0).to_radians(),
+            beta_rad: rng.random_range(-40f64..40.0).to_radians(),
+            phi_rad: 0.0,
+            theta_rad: 0.0,
+            p_radps: rng.random_range(-2.0..2.0),
+            q_radps: rng.random_range(-1.0..1.0),
+            r_radps: rng.random_range(-1.0..1.0),
+            alt_m: rng.random_range(-300.0..16_000.0),
+            power_pct: rng.random_range(0.0..100.0),
+        };
+        let u = Surfaces {
+            aileron_rad: rng.random_range(-30f64..30.0).to_radians(),
+            elevator_rad: rng.random_range(-30f64..30.0).to_radians(),
+            rudder_rad: rng.random_range(-35f64..35.0).to_radians(),
+        };
+        let xcg = rng.random_range(0.2..0.45);
+        (s, u, xcg)
+    }
+
     #[test]
     fn the_table_cache_gives_the_same_loads_bit_for_bit() {
-        use rand::{Rng, SeedableRng};
+        use rand::SeedableRng;
         let a = Airframe::f16();
         let cache = a.table_cache();
         assert!(cache.aero.is_some() && cache.engine_shared, "the F-16's tables share their axes");
         let mut rng = rand::rngs::StdRng::seed_from_u64(11);
         for _ in 0..2000 {
-            // inside and outside the grids (extrapolation), both signs of beta
-            let s = AirState {
-                vt_mps: rng.random_range(60.0..400.0),
-                alpha_rad: rng.random_range(-25f64..60.0).to_radians(),
-                beta_rad: rng.random_range(-40f64..40.0).to_radians(),
-                phi_rad: 0.0,
-                theta_rad: 0.0,
-                p_radps: rng.random_range(-2.0..2.0),
-                q_radps: rng.random_range(-1.0..1.0),
-                r_radps: rng.random_range(-1.0..1.0),
-                alt_m: rng.random_range(-300.0..16_000.0),
-                power_pct: rng.random_range(0.0..100.0),
-            };
-            let u = Surfaces {
-                aileron_rad: rng.random_range(-30f64..30.0).to_radians(),
-                elevator_rad: rng.random_range(-30f64..30.0).to_radians(),
-                rudder_rad: rng.random_range(-35f64..35.0).to_radians(),
-            };
-            let xcg = rng.random_range(0.2..0.45);
+            let (s, u, xcg) = random_point(&mut rng);
             assert_eq!(a.loads(&s, &u, xcg), a.loads_with(&s, &u, xcg, &cache), "{s:?} {u:?}");
         }
         // a scaled nominal model too
@@ -475,31 +481,14 @@ mod tests {
 
     #[test]
     fn the_split_build_up_is_two_loads_calls_bit_for_bit() {
-        use rand::{Rng, SeedableRng};
+        use rand::SeedableRng;
         let mut rng = rand::rngs::StdRng::seed_from_u64(12);
         let scales = [AeroScale::default(), AeroScale { overall: 2.0, force: 0.7, moment: 1.3, control: 0.9 }];
         for scale in scales {
             let a = Airframe::f16().with_aero_scales(scale);
             for cache in [a.table_cache(), TableCache::default()] {
                 for _ in 0..500 {
-                    let s = AirState {
-                        vt_mps: rng.random_range(60.0..400.0),
-                        alpha_rad: rng.random_range(-25f64..60.0).to_radians(),
-                        beta_rad: rng.random_range(-40f64..40.0).to_radians(),
-                        phi_rad: 0.0,
-                        theta_rad: 0.0,
-                        p_radps: rng.random_range(-2.0..2.0),
-                        q_radps: rng.random_range(-1.0..1.0),
-                        r_radps: rng.random_range(-1.0..1.0),
-                        alt_m: rng.random_range(-300.0..16_000.0),
-                        power_pct: rng.random_range(0.0..100.0),
-                    };
-                    let u = Surfaces {
-                        aileron_rad: rng.random_range(-30f64..30.0).to_radians(),
-                        elevator_rad: rng.random_range(-30f64..30.0).to_radians(),
-                        rudder_rad: rng.random_range(-35f64..35.0).to_radians(),
-                    };
-                    let xcg = rng.random_range(0.2..0.45);
+                    let (s, u, xcg) = random_point(&mut rng);
                     let (loads, zero_moment, split) = a.loads_split_with(&s, &u, xcg, &cache);
                     assert_eq!(loads, a.loads(&s, &u, xcg));
                     assert_eq!(zero_moment, a.loads(&s, &Surfaces::default(), xcg).moment_b_nm);
