@@ -47,6 +47,42 @@ fn robust_defaults_fly_the_paper_case_and_the_network_helps() {
     assert!(m.delta1_nrmse_channels.alpha < 1.0, "delta1 nrmse alpha {}", m.delta1_nrmse_channels.alpha);
 }
 
+/// The paper's case is a nominal model at twice the true aerodynamics: the aero-scale estimate
+/// finds the half, and with the two observers the defaults' Δ1 estimate approximates Δ1 on α
+/// and μ (the networks alone do not: NRMSE near 1).
+#[test]
+fn the_aero_scale_estimate_finds_the_papers_model_error_and_the_observers_approximate_delta1() {
+    let estimators = AircraftSettings {
+        aero_scale_gain: 0.3,
+        observer1_bandwidth_radps: [10.0, 0.0, 20.0],
+        observer2_bandwidth_radps: [2.0; 3],
+        ..AircraftSettings::default()
+    };
+    let sc = Scenario::load(&root("params/scenarios/paper.toml")).expect("paper scenario");
+    let r = run(
+        &sc,
+        &Airframe::f16(),
+        &RunOptions { settings: estimators, pid: Default::default(), baseline: Baseline::None },
+    )
+    .expect("run");
+    let m = &r.metrics;
+    eprintln!("estimators: {m:?}");
+    assert!(!m.diverged);
+    let s_hat: Vec<f64> = r.trace.rows.iter().map(|row| row.aero_scale_estimate).collect();
+    assert_eq!(s_hat[0], 1.0);
+    let late = &s_hat[s_hat.len() / 2..];
+    assert!(late.iter().all(|s| (s - 0.5).abs() < 0.1), "ŝ over the last 10 s: {:?}", (late.first(), late.last()));
+    assert!(m.delta1_nrmse_channels.alpha < 0.5 && m.delta1_nrmse_channels.mu < 0.5, "{m:?}");
+    let none = AircraftSettings {
+        aero_scale_gain: 0.0,
+        observer1_bandwidth_radps: [0.0; 3],
+        observer2_bandwidth_radps: [0.0; 3],
+        ..estimators
+    };
+    let plain = fly(none, Baseline::None);
+    assert!(m.rms_deg.alpha < 0.5 * plain.rms_deg.alpha, "{} against {}", m.rms_deg.alpha, plain.rms_deg.alpha);
+}
+
 #[test]
 fn faithful_reproduction_with_the_papers_settings() {
     let paper = cfbs::params::load(&root("params/paper.toml")).expect("paper.toml");

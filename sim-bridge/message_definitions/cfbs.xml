@@ -69,7 +69,7 @@
       <field type="float[3]" name="z1" units="rad">Compensated tracking error of the x1 block (x1_tilde - xi1).</field>
       <field type="float[3]" name="z2" units="rad/s">Compensated tracking error of the x2 block.</field>
       <field type="float[3]" name="xi1" units="rad">Command-filter compensating signal of the x1 block.</field>
-      <field type="float[3]" name="delta1_hat" units="rad/s">Network estimate of the x1-channel uncertainty (on [alpha_dot, beta_dot, mu_dot]).</field>
+      <field type="float[3]" name="delta1_hat" units="rad/s">Estimate of the x1-channel uncertainty block 1 uses (the networks plus the first-block bias and observer; on [alpha_dot, beta_dot, mu_dot]).</field>
       <field type="float[3]" name="delta2_hat" units="rad/s/s">Network estimate of the x2-channel uncertainty (on [p_dot, q_dot, r_dot]).</field>
       <field type="float[3]" name="x1_dot_model" units="rad/s">Nominal model's f1 + g1 x2 (predicted [alpha_dot, beta_dot, mu_dot]).</field>
       <field type="float[3]" name="x2_dot_model" units="rad/s/s">Nominal model's f2 + g2 u (predicted [p_dot, q_dot, r_dot]).</field>

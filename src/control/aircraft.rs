@@ -22,6 +22,9 @@ use super::{
     CfbsStatus, CommandFilterConfig, ConfigError, PrefilterKind, Rbf, StepError, UpdateLaw,
 };
 
+/// The low-pass on the aero-scale estimate's residual and regressor, rad/s.
+const AERO_SCALE_FILTER_RADPS: f64 = 0.5;
+
 /// RBF nodes per network.
 pub const NODES: usize = 8;
 
@@ -107,6 +110,33 @@ pub struct AircraftSettings {
     pub bias1_gain: f64,
     /// Bound on each channel of b̂1, rad/s.
     pub bias1_max_radps: f64,
+    /// The first block's disturbance observer: bandwidth ωd of d̂1 on [α, β, μ], rad/s (0 = off,
+    /// the paper).
+    /// d̂1 low-passes what the model misses in the measured ẋ1 (filtered differences of
+    /// [α, β, μ]): d̂1̇ = ωd (ẋ1 − f1 − g1 x2 − Ŵ1ᵀζ1 − d̂1), and is added to the nominal f1.
+    /// Unlike b̂1 (an integral of z1) it sees only the model error and the disturbance, not the
+    /// inner loop's lag; frozen with the networks.
+    pub observer1_bandwidth_radps: [f64; 3],
+    /// Bound on each channel of d̂1, rad/s.
+    pub observer1_max_radps: f64,
+    /// Online estimate of the nominal model's overall aerodynamic scale (1/s; 0 = off): ŝ
+    /// multiplies `aero_scale` and learns from the α channel's residual (the measured α̇ against
+    /// f1 + g1 x2 + Ŵ1ᵀζ1 + b̂1), whose sensitivity to ŝ is the lift's, φ = −L/(m V cos β):
+    /// ŝ̇ = Γs r φ/(φ² + ε²) (normalised gradient), within [`aero_scale_min`, `aero_scale_max`];
+    /// frozen with the networks. The model's forces, moments and control derivatives all take
+    /// ŝ, so a mis-scaled aerodynamic model (or dynamic pressure) seen in the lift also fixes g2.
+    pub aero_scale_gain: f64,
+    /// Lower bound of ŝ (projection).
+    pub aero_scale_min: f64,
+    /// Upper bound of ŝ (projection).
+    pub aero_scale_max: f64,
+    /// The second block's disturbance observer: bandwidth of d̂2 on [p, q, r], rad/s (0 = off):
+    /// d̂2̇ = ωd2 (ẋ2 − f2 − g2 u − Ŵ2ᵀζ2 − d̂2), with ẋ2 from filtered gyro differences and u
+    /// the surfaces the assumed actuators reach; added to the nominal f2. Frozen with the
+    /// networks.
+    pub observer2_bandwidth_radps: [f64; 3],
+    /// Bound on each channel of d̂2, rad/s².
+    pub observer2_max_radps2: f64,
     /// The last block: the paper's backstepping step, or incremental NDI (the `indi` baseline).
     pub inner_loop: InnerLoop,
     /// The surface actuators the controller assumes: first-order bandwidth, rad/s (0 = none:
@@ -186,6 +216,13 @@ impl AircraftSettings {
             effectiveness_sigma: 0.0,
             bias1_gain: 0.0,
             bias1_max_radps: 0.5,
+            observer1_bandwidth_radps: [0.0; 3],
+            observer1_max_radps: 0.5,
+            observer2_bandwidth_radps: [0.0; 3],
+            observer2_max_radps2: 5.0,
+            aero_scale_gain: 0.0,
+            aero_scale_min: 0.33,
+            aero_scale_max: 3.0,
             inner_loop: InnerLoop::Backstepping,
             actuator_bandwidth_radps: 0.0,
             actuator_rate_degps: 60.0,
@@ -333,6 +370,12 @@ pub struct AircraftStatus {
     pub model: Option<StrictFeedback>,
     /// The control-effectiveness estimate θ̂ [δa, δe, δr] (1 = the nominal g2).
     pub effectiveness: Vector3<f64>,
+    /// What block 1 adds to the nominal f1 as its estimate of Δ1: the networks' Δ̂1 plus b̂1
+    /// and d̂1, rad/s.
+    pub delta1_estimate: Vector3<f64>,
+    /// The estimate ŝ of the nominal model's aerodynamic scale, relative to `aero_scale`
+    /// (1 without one).
+    pub aero_scale_estimate: f64,
     /// Surfaces before the limits, rad.
     pub u_raw: Vector3<f64>,
     /// The last output.
@@ -357,9 +400,9 @@ pub struct AircraftController {
     u_surface: Vector3<f64>,
     /// The gain-margin monitor's peak detectors of u_applied − u_surface, above and below, rad.
     oscillation_peaks: [Vector3<f64>; 2],
-    /// (dt, the actuator lag's step 1 − e^(−ωa dt), the peak detectors' decay e^(−dt/T)) of
-    /// the last dt and settings, so a steady dt costs no `exp`.
-    step_factors: (f64, f64, f64),
+    /// (dt, the actuator lag's step 1 − e^(−ωa dt), the peak detectors' decay e^(−dt/T), the
+    /// observer's step 1 − e^(−ωd dt)) of the last dt and settings, so a steady dt costs no `exp`.
+    step_factors: (f64, f64, f64, Vector3<f64>),
     /// The airspeed hold's integral, throttle.
     airspeed_integral: f64,
     /// The nominal model's engine power (it sees only its own throttle commands), %.
@@ -368,6 +411,19 @@ pub struct AircraftController {
     theta: Vector3<f64>,
     /// The first block's adaptive bias b̂1, rad/s (kept across filter resets).
     bias1: Vector3<f64>,
+    /// The first block's disturbance observer d̂1, rad/s (kept across filter resets).
+    observer1: Vector3<f64>,
+    /// The second block's disturbance observer d̂2, rad/s² (kept across filter resets).
+    observer2: Vector3<f64>,
+    /// Its last sample: x2 and the model's ẋ2 = f2 + g2 u there (None after a reset).
+    observer2_last: Option<(Vector3<f64>, Vector3<f64>)>,
+    /// The estimate ŝ of the nominal model's aerodynamic scale, relative to `aero_scale`.
+    aero_scale_estimate: f64,
+    /// ŝ's low-passed α residual and lift sensitivity (r̄, φ̄).
+    aero_scale_filter: (f64, f64),
+    /// The observer's last sample: x1 and the model's ẋ1 = f1 + g1 x2 + Ŵ1ᵀζ1 there
+    /// (None after a reset: the next step only stores).
+    observer1_last: Option<(Vector3<f64>, Vector3<f64>)>,
     /// The nominal g2 and the surfaces of the last step, for θ̂'s update.
     last_g2: Option<(nalgebra::Matrix3<f64>, Vector3<f64>)>,
     /// INDI: the filtered body rates and surfaces, and the filtered rates of the last step.
@@ -441,11 +497,17 @@ impl AircraftController {
             u_applied: trim.surfaces.to_vector(),
             u_surface: trim.surfaces.to_vector(),
             oscillation_peaks: [Vector3::zeros(); 2],
-            step_factors: (f64::NAN, 0.0, 0.0),
+            step_factors: (f64::NAN, 0.0, 0.0, Vector3::zeros()),
             airspeed_integral: 0.0,
             power_pct,
             theta: Vector3::repeat(1.0),
             bias1: Vector3::zeros(),
+            observer1: Vector3::zeros(),
+            observer1_last: None,
+            observer2: Vector3::zeros(),
+            observer2_last: None,
+            aero_scale_estimate: 1.0,
+            aero_scale_filter: (0.0, 0.0),
             last_g2: None,
             indi: None,
             initialized: false,
@@ -458,6 +520,8 @@ impl AircraftController {
                 yc_dot: Vector3::zeros(),
                 model: None,
                 effectiveness: Vector3::repeat(1.0),
+                delta1_estimate: Vector3::zeros(),
+                aero_scale_estimate: 1.0,
                 u_raw: Vector3::zeros(),
                 output: AircraftOutput {
                     surfaces: trim.surfaces,
@@ -546,7 +610,7 @@ impl AircraftController {
         self.reference.set_settings(s.reference)?;
         self.step_factors.0 = f64::NAN;
         if s.aero_scale != self.settings.aero_scale {
-            self.nominal.aero_scale_mut().overall = s.aero_scale;
+            self.nominal.aero_scale_mut().overall = s.aero_scale * self.aero_scale_estimate;
         }
         self.settings = s;
         Ok(())
@@ -603,6 +667,8 @@ impl AircraftController {
     pub fn reset_filters(&mut self) {
         self.core.reset_filters();
         self.indi = None;
+        self.observer1_last = None;
+        self.observer2_last = None;
         self.initialized = false;
     }
 
@@ -635,6 +701,12 @@ impl AircraftController {
         self.airspeed_integral = 0.0;
         self.theta = Vector3::repeat(1.0);
         self.bias1 = Vector3::zeros();
+        self.observer1 = Vector3::zeros();
+        self.observer1_last = None;
+        self.set_aero_scale_estimate(1.0);
+        self.aero_scale_filter = (0.0, 0.0);
+        self.observer2 = Vector3::zeros();
+        self.observer2_last = None;
         self.oscillation_peaks = [Vector3::zeros(); 2];
         self.last_g2 = None;
         self.initialized = false;
@@ -648,6 +720,105 @@ impl AircraftController {
     /// The first block's adaptive bias b̂1, rad/s.
     pub fn bias1(&self) -> &Vector3<f64> {
         &self.bias1
+    }
+
+    /// The first block's disturbance observer d̂1, rad/s.
+    pub fn observer1(&self) -> &Vector3<f64> {
+        &self.observer1
+    }
+
+    /// d̂1 over the last interval [t_{k−1}, t_k]: the measured ẋ1 there is the (μ-wrapped)
+    /// difference of x1; the model's is the mean of f1 + g1 x2 at both ends plus what block 1
+    /// already adds to it (the networks' Δ̂1 and b̂1 of t_{k−1}). d̂1 moves towards their
+    /// difference by 1 − e^(−ωd dt), within ±d_max. `model_dot` is f1 + g1 x2 at t_k; `dt` is
+    /// None on the first step after a reset (it then only keeps the sample). Frozen with the
+    /// networks.
+    fn update_observer(&mut self, m: &Measurement, x1: &Vector3<f64>, model: &StrictFeedback, dt: Option<f64>) {
+        let s = &self.settings;
+        if s.observer1_bandwidth_radps == [0.0; 3] && s.aero_scale_gain == 0.0 {
+            return;
+        }
+        let model_dot = model.f1 + model.g1 * m.omega_b_radps;
+        if let (Some(dt), Some((x_prev, m_prev)), false) = (dt, self.observer1_last, self.core.is_frozen()) {
+            let mut dx = x1 - x_prev;
+            dx[2] = super::wrap_pi(dx[2]);
+            let added = self.core.status().delta_hat[0] + self.bias1;
+            let residual = dx / dt - (m_prev + model_dot) * 0.5 - added;
+            self.update_aero_scale(residual[0], model, m.vt_mps, dt);
+            let mut a = self.step_factors(dt).2;
+            // μ is undefined at a vertical flight path, and its measured rate jumps there:
+            // the μ channel fades out as cos²γ
+            let cos_gamma = model.wind.gamma_rad.cos();
+            a[2] *= cos_gamma * cos_gamma;
+            let next = self.observer1 + (residual - self.observer1).component_mul(&a);
+            if next.iter().all(|v| v.is_finite()) {
+                let d = self.settings.observer1_max_radps;
+                self.observer1 = next.map(|v| v.clamp(-d, d));
+            }
+        }
+        self.observer1_last = Some((*x1, model_dot));
+    }
+
+    /// The second block's disturbance observer d̂2, rad/s².
+    pub fn observer2(&self) -> &Vector3<f64> {
+        &self.observer2
+    }
+
+    /// d̂2 over the last interval, as d̂1 (without the μ fade): the measured ẋ2 is the
+    /// difference of the gyros; the model's the mean of f2 + g2 u at both ends (u the surfaces
+    /// the assumed actuators reach) plus the networks' Δ̂2 of t_{k−1}.
+    fn update_observer2(&mut self, x2: &Vector3<f64>, model: &StrictFeedback, dt: Option<f64>) {
+        let s = &self.settings;
+        if s.observer2_bandwidth_radps == [0.0; 3] {
+            return;
+        }
+        let model_dot = model.f2 + model.g2 * self.u_surface;
+        if let (Some(dt), Some((x_prev, m_prev)), false) = (dt, self.observer2_last, self.core.is_frozen()) {
+            let a = Vector3::from(s.observer2_bandwidth_radps).map(|w| 1.0 - (-w * dt).exp());
+            let residual = (x2 - x_prev) / dt - (m_prev + model_dot) * 0.5 - self.core.status().delta_hat[1];
+            let next = self.observer2 + (residual - self.observer2).component_mul(&a);
+            if next.iter().all(|v| v.is_finite()) {
+                let d = s.observer2_max_radps2;
+                self.observer2 = next.map(|v| v.clamp(-d, d));
+            }
+        }
+        self.observer2_last = Some((*x2, model_dot));
+    }
+
+    /// The nominal model's aerodynamic scale estimate ŝ (relative to `aero_scale`).
+    pub fn aero_scale_estimate(&self) -> f64 {
+        self.aero_scale_estimate
+    }
+
+    fn set_aero_scale_estimate(&mut self, s: f64) {
+        self.aero_scale_estimate = s;
+        self.nominal.aero_scale_mut().overall = self.settings.aero_scale * s;
+    }
+
+    /// ŝ over the last interval from the α residual `r` that d̂1 does not already take:
+    /// ŝ̇ = Γs r φ/(φ² + ε²), φ = −L/(m V cos β) per unit of ŝ, within its bounds.
+    fn update_aero_scale(&mut self, r: f64, model: &StrictFeedback, vt_mps: f64, dt: f64) {
+        let s = &self.settings;
+        if s.aero_scale_gain == 0.0 {
+            return;
+        }
+        let w = &model.wind;
+        let mass = self.nominal.airframe().mass.mass_kg;
+        let phi = -w.lift_n / (mass * vt_mps.max(1.0) * w.beta_rad.cos()) / self.aero_scale_estimate;
+        // both low-passed below the disturbances' band, so ŝ learns the steady lift error
+        let a = 1.0 - (-AERO_SCALE_FILTER_RADPS * dt).exp();
+        let (rf, pf) = self.aero_scale_filter;
+        let (rf, pf) = (rf + (r - rf) * a, pf + (phi - pf) * a);
+        if !(rf.is_finite() && pf.is_finite()) {
+            return;
+        }
+        self.aero_scale_filter = (rf, pf);
+        const EPS: f64 = 0.005;
+        let next = self.aero_scale_estimate + s.aero_scale_gain * dt * rf * pf / (pf * pf + EPS * EPS);
+        if next.is_finite() {
+            let next = next.clamp(s.aero_scale_min, s.aero_scale_max);
+            self.set_aero_scale_estimate(next);
+        }
     }
 
     /// θ̂ over the last interval (Lyapunov redesign of the last block, see [`AircraftSettings`]):
@@ -711,13 +882,17 @@ impl AircraftController {
     }
 
     /// (the actuator lag's step, the monitor's decay) for `dt`, computed when dt changes.
-    fn step_factors(&mut self, dt: f64) -> (f64, f64) {
+    fn step_factors(&mut self, dt: f64) -> (f64, f64, Vector3<f64>) {
         if self.step_factors.0 != dt {
             let s = &self.settings;
-            self.step_factors =
-                (dt, 1.0 - (-s.actuator_bandwidth_radps * dt).exp(), (-dt / s.oscillation_window_s).exp());
+            self.step_factors = (
+                dt,
+                1.0 - (-s.actuator_bandwidth_radps * dt).exp(),
+                (-dt / s.oscillation_window_s).exp(),
+                Vector3::from(s.observer1_bandwidth_radps).map(|w| 1.0 - (-w * dt).exp()),
+            );
         }
-        (self.step_factors.1, self.step_factors.2)
+        (self.step_factors.1, self.step_factors.2, self.step_factors.3)
     }
 
     /// The assumed actuators over the last interval: first order towards the last command,
@@ -753,10 +928,12 @@ impl AircraftController {
             self.update_effectiveness(&z[1], dt);
             self.update_bias(&z[0], dt);
         }
+        self.update_observer(m, &x1, &model, advance);
+        self.update_observer2(&x2, &model, advance);
         // the last block flies g2 = g2n·diag(θ̂): u = diag(θ̂)⁻¹ g2n⁻¹ v
         let g2 = model.g2 * nalgebra::Matrix3::from_diagonal(&self.theta);
         let bm = BlockModel {
-            f: [model.f1 + self.bias1, model.f2],
+            f: [model.f1 + self.bias1 + self.observer1, model.f2 + self.observer2],
             g: [model.g1, g2],
             g_inv: [model.g1_inv, inverse_or_nan(&g2)],
         };
@@ -827,6 +1004,8 @@ impl AircraftController {
         self.status.yc_dot = yc_dot;
         self.status.model = Some(model);
         self.status.effectiveness = self.theta;
+        self.status.delta1_estimate = self.status.core.delta_hat[0] + self.bias1 + self.observer1;
+        self.status.aero_scale_estimate = self.aero_scale_estimate;
         self.status.output = out;
         self.status.clamped = clamped;
         self.status.faults = self.core.fault_count();
@@ -839,6 +1018,21 @@ fn check_effectiveness(s: &AircraftSettings) -> Result<(), ConfigError> {
     check_non_negative(s.effectiveness_sigma, "effectiveness sigma")?;
     check_non_negative(s.bias1_gain, "first-block bias gain")?;
     check_positive(s.bias1_max_radps, "first-block bias bound")?;
+    for w in s.observer1_bandwidth_radps {
+        check_non_negative(w, "first-block observer bandwidth")?;
+    }
+    check_positive(s.observer1_max_radps, "first-block observer bound")?;
+    for w in s.observer2_bandwidth_radps {
+        check_non_negative(w, "second-block observer bandwidth")?;
+    }
+    check_positive(s.observer2_max_radps2, "second-block observer bound")?;
+    check_non_negative(s.aero_scale_gain, "aero scale estimate gain")?;
+    if !(s.aero_scale_min > 0.0 && s.aero_scale_min <= 1.0 && s.aero_scale_max >= 1.0 && s.aero_scale_max.is_finite()) {
+        return Err(ConfigError::NonPositive {
+            what: "aero scale estimate bounds (need 0 < min <= 1 <= max)",
+            value: s.aero_scale_min,
+        });
+    }
     if !(s.effectiveness_min > 0.0
         && s.effectiveness_min <= 1.0
         && s.effectiveness_max >= 1.0
@@ -939,11 +1133,132 @@ mod tests {
         (c, m)
     }
 
+    /// The level measurement, the airframe and the trim the estimator tests fly.
+    fn rig() -> (Measurement, Airframe, TrimPoint) {
+        (level().1, Airframe::f16(), TrimPoint { surfaces: Surfaces::default(), throttle: 0.14 })
+    }
+
+    #[test]
+    fn the_first_block_observer_low_passes_the_model_residual_of_the_measured_rates() {
+        let (m, a, trim) = rig();
+        let dt = 0.005;
+        let settings = |bw: [f64; 3], max: f64| AircraftSettings {
+            observer1_bandwidth_radps: bw,
+            observer1_max_radps: max,
+            // NN1 does not learn, so Δ̂1 stays 0 and d̂1 alone takes the residual
+            nn1_channel_gain: [0.0; 3],
+            ..AircraftSettings::default()
+        };
+        let hold = sp(m.alpha_rad.to_degrees(), 0.0, 238.9);
+
+        // the measured x1 does not move (ẋ1 = 0) and x2 = 0, so the residual over each interval is
+        // −(f1 before + f1 after)/2: replay d̂1's recursion from the model the controller used
+        let bw = [5.0, 0.0, 20.0];
+        let mut c = AircraftController::new(settings(bw, 10.0), &a, trim).expect("controller");
+        let mut expect = Vector3::zeros();
+        let mut last_f1: Option<Vector3<f64>> = None;
+        for _ in 0..400 {
+            c.update(&m, &hold, dt);
+            let model = c.status().model.expect("model");
+            if let Some(prev) = last_f1 {
+                let cg = model.wind.gamma_rad.cos();
+                let gain = Vector3::new(
+                    1.0 - (-bw[0] * dt).exp(),
+                    1.0 - (-bw[1] * dt).exp(),
+                    (1.0 - (-bw[2] * dt).exp()) * cg * cg,
+                );
+                expect += (-(prev + model.f1) * 0.5 - expect).component_mul(&gain);
+            }
+            last_f1 = Some(model.f1);
+        }
+        let d = *c.observer1();
+        assert!((d - expect).norm() < 1e-12, "{d} vs {expect}");
+        let f1 = c.status().model.expect("model").f1;
+        assert!(f1[0].abs() > 1e-3, "the level state is off the nominal trim: f1 = {f1}");
+        assert!((d[0] + f1[0]).abs() < 0.01 * f1[0].abs(), "2 s at 5 rad/s converge: {d} vs −{f1}");
+        assert_eq!(d[1], 0.0, "a channel at bandwidth 0 stays off");
+
+        // frozen with the networks; bounded by the projection
+        let mut c = AircraftController::new(settings(bw, 10.0), &a, trim).expect("controller");
+        c.set_adaptation_frozen(true);
+        for _ in 0..50 {
+            c.update(&m, &hold, dt);
+        }
+        assert_eq!(*c.observer1(), Vector3::zeros());
+        let mut c = AircraftController::new(settings(bw, 1e-3), &a, trim).expect("controller");
+        for _ in 0..400 {
+            c.update(&m, &hold, dt);
+        }
+        assert_eq!(c.observer1()[0].abs(), 1e-3);
+
+        // after a filter reset the first step only keeps the sample: a time gap is no rate
+        let before = *c.observer1();
+        c.reset_filters();
+        let mut moved = m;
+        moved.alpha_rad += 0.05;
+        c.update(&moved, &hold, dt);
+        assert_eq!(*c.observer1(), before);
+
+        // μ through ±180° is a small step, not a 2π jump
+        let mut c = AircraftController::new(settings([0.0, 0.0, 5.0], 0.5), &a, trim).expect("controller");
+        let level_alpha = Measurement { theta_rad: 0.0, alpha_rad: 0.0, ..m };
+        let at = |phi: f64| Measurement { phi_rad: phi, ..level_alpha };
+        c.update(&at(std::f64::consts::PI - 0.001), &hold, dt);
+        c.update(&at(-std::f64::consts::PI + 0.001), &hold, dt);
+        assert!(c.observer1()[2].abs() < 0.05, "{}", c.observer1());
+
+        for bad in [settings([-1.0, 0.0, 0.0], 0.5), settings([1.0, 0.0, 0.0], 0.0)] {
+            assert!(AircraftController::new(bad, &a, trim).is_err());
+        }
+    }
+
+    #[test]
+    fn the_second_block_observer_low_passes_the_model_residual_of_the_gyros() {
+        let (m, a, trim) = rig();
+        let dt = 0.005;
+        let bw = [2.0, 5.0, 0.0];
+        // no actuator model (the surfaces are where they were commanded) and NN2 off, so the
+        // model's ẋ2 over an interval is f2 + g2 u with u the command of the step before
+        let s = AircraftSettings {
+            observer2_bandwidth_radps: bw,
+            observer2_max_radps2: 50.0,
+            nn2_channel_gain: [0.0; 3],
+            actuator_bandwidth_radps: 0.0,
+            oscillation_amplitude_deg: 0.0,
+            ..AircraftSettings::default()
+        };
+        let mut c = AircraftController::new(s, &a, trim).expect("controller");
+        let hold = sp(m.alpha_rad.to_degrees(), 0.0, 238.9);
+        let mut expect = Vector3::zeros();
+        let mut u = trim.surfaces.to_vector();
+        let mut last: Option<Vector3<f64>> = None;
+        for _ in 0..400 {
+            c.update(&m, &hold, dt);
+            let model = c.status().model.expect("model");
+            let m2 = model.f2 + model.g2 * u;
+            if let Some(prev) = last {
+                let gain = Vector3::from(bw).map(|w| 1.0 - (-w * dt).exp());
+                expect += (-(prev + m2) * 0.5 - expect).component_mul(&gain);
+            }
+            last = Some(m2);
+            u = c.status().output.surfaces.to_vector();
+        }
+        let d = *c.observer2();
+        assert!((d - expect).norm() < 1e-12, "{d} vs {expect}");
+        assert!(d[1].abs() > 1e-3, "the held state needs a pitching moment the model does not give: {d}");
+        assert_eq!(d[2], 0.0, "a channel at bandwidth 0 stays off");
+        c.set_adaptation_frozen(true);
+        let mut moved = m;
+        moved.omega_b_radps = Vector3::new(0.0, 0.1, 0.0);
+        c.update(&moved, &hold, dt);
+        assert_eq!(*c.observer2(), d, "frozen with the networks");
+        let bad = AircraftSettings { observer2_max_radps2: 0.0, ..s };
+        assert!(AircraftController::new(bad, &a, trim).is_err());
+    }
+
     #[test]
     fn the_first_block_bias_integrates_z1_within_its_bound_and_freezes_with_the_networks() {
-        let (_, m) = level();
-        let a = Airframe::f16();
-        let trim = TrimPoint { surfaces: Surfaces::default(), throttle: 0.14 };
+        let (m, a, trim) = rig();
         let fly = |gain: f64, frozen: bool, steps: usize| {
             let s = AircraftSettings { bias1_gain: gain, bias1_max_radps: 0.05, ..AircraftSettings::default() };
             let mut c = AircraftController::new(s, &a, trim).expect("controller");

@@ -137,6 +137,11 @@ pub fn core_for(
                 settings.update_law = crate::control::UpdateLaw::Compensated;
                 settings.nn_input = crate::control::aircraft::NnInput::TrackingError;
                 settings.effectiveness_gain = 0.0;
+                // the integrator stands in for every estimate of Δ1
+                settings.bias1_gain = 0.0;
+                settings.observer1_bandwidth_radps = [0.0; 3];
+                settings.observer2_bandwidth_radps = [0.0; 3];
+                settings.aero_scale_gain = 0.0;
             }
             if b == Baseline::Indi {
                 settings.inner_loop = crate::control::aircraft::InnerLoop::Indi {

@@ -413,6 +413,105 @@ fn build() -> Vec<ParamDef> {
             |s, v| s.bias1_max_radps = v
         ),
         p!(
+            "CFBS_DOB1_BW_A",
+            0.0,
+            500.0,
+            "rad/s",
+            "First-block disturbance observer on alpha: bandwidth of d1, the low-passed residual of the measured rate against f1 + g1 x2 and the networks, added to f1 (0 = off)",
+            |s| s.observer1_bandwidth_radps[0],
+            |s, v| s.observer1_bandwidth_radps[0] = v
+        ),
+        p!(
+            "CFBS_DOB1_BW_B",
+            0.0,
+            500.0,
+            "rad/s",
+            "First-block disturbance observer on beta: bandwidth of d1, the low-passed residual of the measured rate against f1 + g1 x2 and the networks, added to f1 (0 = off)",
+            |s| s.observer1_bandwidth_radps[1],
+            |s, v| s.observer1_bandwidth_radps[1] = v
+        ),
+        p!(
+            "CFBS_DOB1_BW_M",
+            0.0,
+            500.0,
+            "rad/s",
+            "First-block disturbance observer on mu: bandwidth of d1, the low-passed residual of the measured rate against f1 + g1 x2 and the networks, added to f1 (0 = off)",
+            |s| s.observer1_bandwidth_radps[2],
+            |s, v| s.observer1_bandwidth_radps[2] = v
+        ),
+        p!(
+            "CFBS_DOB1_MAX",
+            0.001,
+            10.0,
+            "rad/s",
+            "First-block disturbance observer: bound on each channel of d1",
+            |s| s.observer1_max_radps,
+            |s, v| s.observer1_max_radps = v
+        ),
+        p!(
+            "CFBS_DOB2_BW_P",
+            0.0,
+            500.0,
+            "rad/s",
+            "Second-block disturbance observer on p: bandwidth of d2, the low-passed residual of the gyro differences against f2 + g2 u and the networks, added to f2 (0 = off)",
+            |s| s.observer2_bandwidth_radps[0],
+            |s, v| s.observer2_bandwidth_radps[0] = v
+        ),
+        p!(
+            "CFBS_DOB2_BW_Q",
+            0.0,
+            500.0,
+            "rad/s",
+            "Second-block disturbance observer on q: bandwidth of d2, the low-passed residual of the gyro differences against f2 + g2 u and the networks, added to f2 (0 = off)",
+            |s| s.observer2_bandwidth_radps[1],
+            |s, v| s.observer2_bandwidth_radps[1] = v
+        ),
+        p!(
+            "CFBS_DOB2_BW_R",
+            0.0,
+            500.0,
+            "rad/s",
+            "Second-block disturbance observer on r: bandwidth of d2, the low-passed residual of the gyro differences against f2 + g2 u and the networks, added to f2 (0 = off)",
+            |s| s.observer2_bandwidth_radps[2],
+            |s, v| s.observer2_bandwidth_radps[2] = v
+        ),
+        p!(
+            "CFBS_DOB2_MAX",
+            0.001,
+            100.0,
+            "rad/s^2",
+            "Second-block disturbance observer: bound on each channel of d2",
+            |s| s.observer2_max_radps2,
+            |s, v| s.observer2_max_radps2 = v
+        ),
+        p!(
+            "CFBS_AS_GAIN",
+            0.0,
+            100.0,
+            "1/s",
+            "Online estimate of the nominal model's aerodynamic scale from the lift in the alpha residual: normalised-gradient gain (0 = off)",
+            |s| s.aero_scale_gain,
+            |s, v| s.aero_scale_gain = v
+        ),
+        p!(
+            "CFBS_AS_MIN",
+            0.01,
+            1.0,
+            "",
+            "Online aerodynamic scale estimate: lower bound (relative to CFBS_AERO_SCALE)",
+            |s| s.aero_scale_min,
+            |s, v| s.aero_scale_min = v
+        ),
+        p!(
+            "CFBS_AS_MAX",
+            1.0,
+            100.0,
+            "",
+            "Online aerodynamic scale estimate: upper bound (relative to CFBS_AERO_SCALE)",
+            |s| s.aero_scale_max,
+            |s, v| s.aero_scale_max = v
+        ),
+        p!(
             "CFBS_TH_GAIN",
             0.0,
             1000.0,

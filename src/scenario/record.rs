@@ -110,9 +110,11 @@ pub fn row(truth: &CFBS_SIM_TRUTH_DATA, core: &VehicleCore) -> TraceRow {
             row.yc = arr(&st.yc);
             row.x2c = arr(&st.core.xc[1]);
             row.x1_tilde = arr(&st.core.x_tilde[0]);
-            row.delta1_hat = arr(&st.core.delta_hat[0]);
+            row.delta1_hat = arr(&st.delta1_estimate);
             row.delta2_hat = arr(&st.core.delta_hat[1]);
             row.effectiveness = arr(&st.effectiveness);
+            row.aero_scale_estimate = st.aero_scale_estimate;
+            row.gamma = st.model.map_or(f64::NAN, |m| m.wind.gamma_rad);
             if let Some((x1_dot_model, x2_dot_model)) = core.model_prediction() {
                 row.delta1 = arr(&(vec3(&truth.x1_dot) - x1_dot_model));
                 row.delta2 = arr(&(vec3(&truth.x2_dot) - x2_dot_model));
@@ -120,6 +122,8 @@ pub fn row(truth: &CFBS_SIM_TRUTH_DATA, core: &VehicleCore) -> TraceRow {
         }
         Flier::Pid(c) => {
             row.effectiveness = [1.0; 3];
+            row.aero_scale_estimate = 1.0;
+            row.gamma = f64::NAN;
             let st = c.status();
             row.command = arr(&st.command);
             row.yc = arr(&st.yc);

@@ -155,6 +155,8 @@ const COLUMNS: &[Column] = &[
     Column { name: "theta_ail", value: |r| r.effectiveness[0] },
     Column { name: "theta_ele", value: |r| r.effectiveness[1] },
     Column { name: "theta_rud", value: |r| r.effectiveness[2] },
+    Column { name: "aero_scale_est", value: |r| r.aero_scale_estimate },
+    Column { name: "gamma_deg", value: |r| r.gamma.to_degrees() },
 ];
 
 /// The CSV column names, in order.
@@ -578,6 +580,8 @@ mod tests {
                     y_ref: [0.05 + s(0.8, 0.037), s(1.1, 0.009), s(0.5, 0.28)],
                     surface_limited: false,
                     effectiveness: [1.0; 3],
+                    aero_scale_estimate: 1.0 + s(0.3, 0.2),
+                    gamma: s(0.4, 0.5),
                 }
             })
             .collect();
@@ -620,7 +624,7 @@ mod tests {
         assert_eq!(lines.len(), 1 + trace.rows.len());
         let header: Vec<&str> = lines[0].split(',').collect();
         assert_eq!(header, csv_header());
-        assert_eq!(header.len(), 47);
+        assert_eq!(header.len(), 49);
         for name in [
             "t_s",
             "alpha_deg",
@@ -648,6 +652,7 @@ mod tests {
         assert_eq!(col("delta2_hat_q_radps2"), r.delta2_hat[1]);
         assert_eq!(col("elevator_deg"), r.surfaces[1].to_degrees());
         assert_eq!(col("airspeed_mps"), r.airspeed_mps);
+        assert_eq!(col("gamma_deg"), r.gamma.to_degrees());
         assert_eq!(col("saturated"), 0.0);
         let sat_col = header.iter().position(|h| *h == "saturated").expect("saturated column");
         let saturated: usize = lines[1..].iter().filter(|l| l.split(',').nth(sat_col) == Some("1")).count();

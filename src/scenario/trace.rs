@@ -20,7 +20,7 @@ pub struct TraceRow {
     pub x1_tilde: [f64; 3],
     /// True Δ1 = ẋ1 − (f1 + g1 x2) against the controller's nominal model, rad/s.
     pub delta1: [f64; 3],
-    /// The network's estimate Δ̂1, rad/s.
+    /// The controller's estimate of Δ1 (the networks' Δ̂1 plus b̂1 and d̂1), rad/s.
     pub delta1_hat: [f64; 3],
     /// True Δ2 = ẋ2 − (f2 + g2 u), rad/s².
     pub delta2: [f64; 3],
@@ -42,6 +42,12 @@ pub struct TraceRow {
     pub surface_limited: bool,
     /// The controller's control-effectiveness estimate θ̂ [δa, δe, δr] (1 without one).
     pub effectiveness: [f64; 3],
+    /// The controller's estimate of its nominal model's aerodynamic scale, relative to the
+    /// configured one (1 without one).
+    pub aero_scale_estimate: f64,
+    /// The flight-path angle γ the controller measured (its nominal model's wind axes), rad;
+    /// NaN for a controller without a model.
+    pub gamma: f64,
 }
 
 /// A recorded run.

@@ -392,7 +392,7 @@ pub fn status_message(core: &VehicleCore, time_usec: u64, link_alive: bool) -> C
         m.z1 = f(&st.core.z[0]);
         m.z2 = f(&st.core.z[1]);
         m.xi1 = f(&st.core.xi[0]);
-        m.delta1_hat = f(&st.core.delta_hat[0]);
+        m.delta1_hat = f(&st.delta1_estimate);
         m.delta2_hat = f(&st.core.delta_hat[1]);
         if let Some((x1_dot_model, x2_dot_model)) = core.model_prediction() {
             m.x1_dot_model = f(&x1_dot_model);
