@@ -87,7 +87,7 @@ fn qgc_export_layout() {
 fn mavproxy_export_layout_pads_names_to_16() {
     let text = params::export_parm(&AircraftSettings::default());
     assert!(text.starts_with('#'));
-    assert!(text.contains("\nCFBS_K1_A        2.5\n"), "{text}");
+    assert!(text.contains("\nCFBS_K1_A        1.25\n"), "{text}");
     assert!(text.contains("\nCFBS_CF_RATE_LIM "), "a 16-character name is followed by one space");
 }
 

@@ -29,22 +29,22 @@ fn the_shipped_parameter_files_are_the_presets() {
     assert_eq!(tuned, AircraftSettings::paper_tuned());
 }
 
-/// The robust defaults on the paper's case: they fly it, and their state-input network still
-/// earns its keep against the same controller without it. (They are slower here than the
-/// paper-tuned preset: README "Robust defaults" gives the trade.)
+/// The robust defaults on the paper's case: they meet its α and μ targets (README "The paper's
+/// experiment": 0.161° / 0.047° / 0.252°), and their networks still earn something over the
+/// estimators alone.
 #[test]
 fn robust_defaults_fly_the_paper_case_and_the_network_helps() {
     let s = AircraftSettings::default();
     let m = fly(s, Baseline::None);
     eprintln!("defaults: {m:?}");
     assert!(!m.diverged);
-    // README "The paper's experiment": 1.30° / 0.105° / 0.926° (k1α = 2.5 is set for the
-    // campaign's worst case, not for this one)
-    assert!(m.rms_deg.alpha <= 1.5 && m.rms_deg.beta <= 0.15 && m.rms_deg.mu <= 1.2, "{m:?}");
-    let no_nn = fly(s, Baseline::NoNn);
-    let gain = 1.0 - m.rms_deg.alpha / no_nn.rms_deg.alpha;
-    assert!(gain >= 0.20, "the network lowers RMS alpha by {:.1} % against no-nn", 100.0 * gain);
-    assert!(m.delta1_nrmse_channels.alpha < 1.0, "delta1 nrmse alpha {}", m.delta1_nrmse_channels.alpha);
+    // the issue's targets α ≤ 0.2°, μ ≤ 0.6°; β misses its 0.04° (measured 0.047°)
+    assert!(m.rms_deg.alpha <= 0.2 && m.rms_deg.beta <= 0.06 && m.rms_deg.mu <= 0.6, "{m:?}");
+    let nets_off =
+        fly(AircraftSettings { nn1_channel_gain: [0.0; 3], nn2_channel_gain: [0.0; 3], ..s }, Baseline::None);
+    let gain = 1.0 - m.rms_deg.alpha / nets_off.rms_deg.alpha;
+    assert!(gain >= 0.03, "the networks lower RMS alpha by {:.1} % over the estimators alone", 100.0 * gain);
+    assert!(m.delta1_nrmse_channels.alpha < 0.3, "delta1 nrmse alpha {}", m.delta1_nrmse_channels.alpha);
 }
 
 /// The paper's case is a nominal model at twice the true aerodynamics: the aero-scale estimate

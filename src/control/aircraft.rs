@@ -115,7 +115,8 @@ pub struct AircraftSettings {
     /// d̂1 low-passes what the model misses in the measured ẋ1 (filtered differences of
     /// [α, β, μ]): d̂1̇ = ωd (ẋ1 − f1 − g1 x2 − Ŵ1ᵀζ1 − d̂1), and is added to the nominal f1.
     /// Unlike b̂1 (an integral of z1) it sees only the model error and the disturbance, not the
-    /// inner loop's lag; frozen with the networks.
+    /// inner loop's lag. A filter, not a learnt estimate: it keeps running while adaptation is
+    /// frozen (a pause after a bad state), and the baselines without estimation turn it off.
     pub observer1_bandwidth_radps: [f64; 3],
     /// Bound on each channel of d̂1, rad/s.
     pub observer1_max_radps: f64,
@@ -132,8 +133,8 @@ pub struct AircraftSettings {
     pub aero_scale_max: f64,
     /// The second block's disturbance observer: bandwidth of d̂2 on [p, q, r], rad/s (0 = off):
     /// d̂2̇ = ωd2 (ẋ2 − f2 − g2 u − Ŵ2ᵀζ2 − d̂2), with ẋ2 from filtered gyro differences and u
-    /// the surfaces the assumed actuators reach; added to the nominal f2. Frozen with the
-    /// networks.
+    /// the surfaces the assumed actuators reach; added to the nominal f2. Like d̂1 it keeps
+    /// running while adaptation is frozen.
     pub observer2_bandwidth_radps: [f64; 3],
     /// Bound on each channel of d̂2, rad/s².
     pub observer2_max_radps2: f64,
@@ -274,8 +275,9 @@ impl Default for AircraftSettings {
             // previous defaults (k1 = (5, 3, 4), k2 = (10, 12, 8), ω = 40, Γ1 = 0.3) with the
             // actuator model on: 8 departures → 0 there. A slower outer loop over a faster
             // inner one (the timescale separation backstepping relies on) survives a nominal
-            // g2 off by 2× either way, 10 rad/s actuators and 20 ms of delay.
-            k1: [2.5, 3.0, 1.682],
+            // g2 off by 2× either way, 10 rad/s actuators and 20 ms of delay. k1α then
+            // halved by the tune with the estimators below (2.5 → 1.25).
+            k1: [1.25, 3.0, 1.682],
             k2: [20.0, 24.0, 8.0],
             // NN1 learns Δ1 as a function of the flight state (α, β, V normalised to the
             // envelope, a 2×2×2 grid): on tracking-error inputs the fast network acted as a
@@ -290,6 +292,14 @@ impl Default for AircraftSettings {
             // the gain-margin monitor: a command swinging ±5° beyond what the actuator reaches
             // raises θ̂ of that surface (scales its command down) until the swing stops
             oscillation_amplitude_deg: 5.0,
+            // the estimators (README "Observers and the aero-scale estimate"): ŝ finds an
+            // overall mis-scaled aerodynamic model from the lift, d̂1 takes the rest of Δ1 on α
+            // and μ, d̂2 the moments NN2 learns too slowly; with them the outer loop needs
+            // half the gain (k1α 2.5 → 1.25: `cfbs tune` from the hand-picked start, 61
+            // evaluations), which keeps the rate-limited corners out of their limit cycle
+            aero_scale_gain: 0.55,
+            observer1_bandwidth_radps: [16.82, 0.0, 33.64],
+            observer2_bandwidth_radps: [2.0, 1.61, 2.0],
             // the rest as the paper-tuned preset: NN2 as in the paper, e = z, second-order
             // prefilter τ = 0.33 s, saturation compensation, aero scale 1 (the user's model)
             ..AircraftSettings::paper_tuned()
@@ -400,9 +410,8 @@ pub struct AircraftController {
     u_surface: Vector3<f64>,
     /// The gain-margin monitor's peak detectors of u_applied − u_surface, above and below, rad.
     oscillation_peaks: [Vector3<f64>; 2],
-    /// (dt, the actuator lag's step 1 − e^(−ωa dt), the peak detectors' decay e^(−dt/T), the
-    /// observer's step 1 − e^(−ωd dt)) of the last dt and settings, so a steady dt costs no `exp`.
-    step_factors: (f64, f64, f64, Vector3<f64>),
+    /// The exponential step factors of the last dt and settings, so a steady dt costs no `exp`.
+    step_factors: StepFactors,
     /// The airspeed hold's integral, throttle.
     airspeed_integral: f64,
     /// The nominal model's engine power (it sees only its own throttle commands), %.
@@ -430,6 +439,36 @@ pub struct AircraftController {
     indi: Option<IndiState>,
     initialized: bool,
     status: AircraftStatus,
+}
+
+/// The first-order step factors 1 − e^(−ω dt) (and the monitor's decay e^(−dt/T)) of one dt.
+#[derive(Debug, Clone, Copy)]
+struct StepFactors {
+    dt: f64,
+    /// The assumed actuators' lag.
+    actuator: f64,
+    /// The gain-margin monitor's peak decay.
+    window: f64,
+    /// d̂1 per channel.
+    observer1: Vector3<f64>,
+    /// d̂2 per channel.
+    observer2: Vector3<f64>,
+    /// ŝ's low-pass.
+    aero_scale: f64,
+}
+
+impl StepFactors {
+    fn at(s: &AircraftSettings, dt: f64) -> Self {
+        let lag = |w: f64| 1.0 - (-w * dt).exp();
+        StepFactors {
+            dt,
+            actuator: lag(s.actuator_bandwidth_radps),
+            window: (-dt / s.oscillation_window_s).exp(),
+            observer1: Vector3::from(s.observer1_bandwidth_radps).map(lag),
+            observer2: Vector3::from(s.observer2_bandwidth_radps).map(lag),
+            aero_scale: lag(AERO_SCALE_FILTER_RADPS),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -497,7 +536,7 @@ impl AircraftController {
             u_applied: trim.surfaces.to_vector(),
             u_surface: trim.surfaces.to_vector(),
             oscillation_peaks: [Vector3::zeros(); 2],
-            step_factors: (f64::NAN, 0.0, 0.0, Vector3::zeros()),
+            step_factors: StepFactors::at(&settings, f64::NAN),
             airspeed_integral: 0.0,
             power_pct,
             theta: Vector3::repeat(1.0),
@@ -608,7 +647,7 @@ impl AircraftController {
             self.core.set_saturation_compensation(s.saturation_compensation);
         }
         self.reference.set_settings(s.reference)?;
-        self.step_factors.0 = f64::NAN;
+        self.step_factors.dt = f64::NAN;
         if s.aero_scale != self.settings.aero_scale {
             self.nominal.aero_scale_mut().overall = s.aero_scale * self.aero_scale_estimate;
         }
@@ -730,22 +769,21 @@ impl AircraftController {
     /// d̂1 over the last interval [t_{k−1}, t_k]: the measured ẋ1 there is the (μ-wrapped)
     /// difference of x1; the model's is the mean of f1 + g1 x2 at both ends plus what block 1
     /// already adds to it (the networks' Δ̂1 and b̂1 of t_{k−1}). d̂1 moves towards their
-    /// difference by 1 − e^(−ωd dt), within ±d_max. `model_dot` is f1 + g1 x2 at t_k; `dt` is
-    /// None on the first step after a reset (it then only keeps the sample). Frozen with the
-    /// networks.
+    /// difference by 1 − e^(−ωd dt), within ±d_max. `dt` is None on the first step after a
+    /// reset (it then only keeps the sample). ŝ learns from the same residual.
     fn update_observer(&mut self, m: &Measurement, x1: &Vector3<f64>, model: &StrictFeedback, dt: Option<f64>) {
         let s = &self.settings;
         if s.observer1_bandwidth_radps == [0.0; 3] && s.aero_scale_gain == 0.0 {
             return;
         }
         let model_dot = model.f1 + model.g1 * m.omega_b_radps;
-        if let (Some(dt), Some((x_prev, m_prev)), false) = (dt, self.observer1_last, self.core.is_frozen()) {
+        if let (Some(dt), Some((x_prev, m_prev))) = (dt, self.observer1_last) {
             let mut dx = x1 - x_prev;
             dx[2] = super::wrap_pi(dx[2]);
             let added = self.core.status().delta_hat[0] + self.bias1;
             let residual = dx / dt - (m_prev + model_dot) * 0.5 - added;
             self.update_aero_scale(residual[0], model, m.vt_mps, dt);
-            let mut a = self.step_factors(dt).2;
+            let mut a = self.step_factors(dt).observer1;
             // μ is undefined at a vertical flight path, and its measured rate jumps there:
             // the μ channel fades out as cos²γ
             let cos_gamma = model.wind.gamma_rad.cos();
@@ -768,17 +806,16 @@ impl AircraftController {
     /// difference of the gyros; the model's the mean of f2 + g2 u at both ends (u the surfaces
     /// the assumed actuators reach) plus the networks' Δ̂2 of t_{k−1}.
     fn update_observer2(&mut self, x2: &Vector3<f64>, model: &StrictFeedback, dt: Option<f64>) {
-        let s = &self.settings;
-        if s.observer2_bandwidth_radps == [0.0; 3] {
+        if self.settings.observer2_bandwidth_radps == [0.0; 3] {
             return;
         }
         let model_dot = model.f2 + model.g2 * self.u_surface;
-        if let (Some(dt), Some((x_prev, m_prev)), false) = (dt, self.observer2_last, self.core.is_frozen()) {
-            let a = Vector3::from(s.observer2_bandwidth_radps).map(|w| 1.0 - (-w * dt).exp());
+        if let (Some(dt), Some((x_prev, m_prev))) = (dt, self.observer2_last) {
+            let a = self.step_factors(dt).observer2;
             let residual = (x2 - x_prev) / dt - (m_prev + model_dot) * 0.5 - self.core.status().delta_hat[1];
             let next = self.observer2 + (residual - self.observer2).component_mul(&a);
             if next.iter().all(|v| v.is_finite()) {
-                let d = s.observer2_max_radps2;
+                let d = self.settings.observer2_max_radps2;
                 self.observer2 = next.map(|v| v.clamp(-d, d));
             }
         }
@@ -798,15 +835,14 @@ impl AircraftController {
     /// ŝ over the last interval from the α residual `r` that d̂1 does not already take:
     /// ŝ̇ = Γs r φ/(φ² + ε²), φ = −L/(m V cos β) per unit of ŝ, within its bounds.
     fn update_aero_scale(&mut self, r: f64, model: &StrictFeedback, vt_mps: f64, dt: f64) {
-        let s = &self.settings;
-        if s.aero_scale_gain == 0.0 {
+        if self.settings.aero_scale_gain == 0.0 || self.core.is_frozen() {
             return;
         }
         let w = &model.wind;
         let mass = self.nominal.airframe().mass.mass_kg;
         let phi = -w.lift_n / (mass * vt_mps.max(1.0) * w.beta_rad.cos()) / self.aero_scale_estimate;
         // both low-passed below the disturbances' band, so ŝ learns the steady lift error
-        let a = 1.0 - (-AERO_SCALE_FILTER_RADPS * dt).exp();
+        let a = self.step_factors(dt).aero_scale;
         let (rf, pf) = self.aero_scale_filter;
         let (rf, pf) = (rf + (r - rf) * a, pf + (phi - pf) * a);
         if !(rf.is_finite() && pf.is_finite()) {
@@ -814,6 +850,7 @@ impl AircraftController {
         }
         self.aero_scale_filter = (rf, pf);
         const EPS: f64 = 0.005;
+        let s = &self.settings;
         let next = self.aero_scale_estimate + s.aero_scale_gain * dt * rf * pf / (pf * pf + EPS * EPS);
         if next.is_finite() {
             let next = next.clamp(s.aero_scale_min, s.aero_scale_max);
@@ -861,7 +898,7 @@ impl AircraftController {
         if self.settings.oscillation_amplitude_deg == 0.0 || self.settings.actuator_bandwidth_radps == 0.0 {
             return;
         }
-        let decay = self.step_factors(dt).1;
+        let decay = self.step_factors(dt).window;
         let s = &self.settings;
         let a0 = s.oscillation_amplitude_deg.to_radians();
         let [up, down] = &mut self.oscillation_peaks;
@@ -881,18 +918,12 @@ impl AircraftController {
         }
     }
 
-    /// (the actuator lag's step, the monitor's decay) for `dt`, computed when dt changes.
-    fn step_factors(&mut self, dt: f64) -> (f64, f64, Vector3<f64>) {
-        if self.step_factors.0 != dt {
-            let s = &self.settings;
-            self.step_factors = (
-                dt,
-                1.0 - (-s.actuator_bandwidth_radps * dt).exp(),
-                (-dt / s.oscillation_window_s).exp(),
-                Vector3::from(s.observer1_bandwidth_radps).map(|w| 1.0 - (-w * dt).exp()),
-            );
+    /// The step factors for `dt`, computed when dt changes.
+    fn step_factors(&mut self, dt: f64) -> StepFactors {
+        if self.step_factors.dt != dt {
+            self.step_factors = StepFactors::at(&self.settings, dt);
         }
-        (self.step_factors.1, self.step_factors.2, self.step_factors.3)
+        self.step_factors
     }
 
     /// The assumed actuators over the last interval: first order towards the last command,
@@ -901,7 +932,7 @@ impl AircraftController {
         if self.settings.actuator_bandwidth_radps == 0.0 {
             return;
         }
-        let a = self.step_factors(dt).0;
+        let a = self.step_factors(dt).actuator;
         let max = self.settings.actuator_rate_degps.to_radians() * dt;
         for i in 0..3 {
             let step = ((self.u_applied[i] - self.u_surface[i]) * a).clamp(-max, max);
@@ -1145,8 +1176,11 @@ mod tests {
         let settings = |bw: [f64; 3], max: f64| AircraftSettings {
             observer1_bandwidth_radps: bw,
             observer1_max_radps: max,
-            // NN1 does not learn, so Δ̂1 stays 0 and d̂1 alone takes the residual
+            // NN1 does not learn, so Δ̂1 stays 0 and d̂1 alone takes the residual; the model
+            // keeps its scale
             nn1_channel_gain: [0.0; 3],
+            aero_scale_gain: 0.0,
+            observer2_bandwidth_radps: [0.0; 3],
             ..AircraftSettings::default()
         };
         let hold = sp(m.alpha_rad.to_degrees(), 0.0, 238.9);
@@ -1178,13 +1212,26 @@ mod tests {
         assert!((d[0] + f1[0]).abs() < 0.01 * f1[0].abs(), "2 s at 5 rad/s converge: {d} vs −{f1}");
         assert_eq!(d[1], 0.0, "a channel at bandwidth 0 stays off");
 
-        // frozen with the networks; bounded by the projection
+        // a filter, not a learnt estimate: it runs on while adaptation is frozen, and ŝ (learnt)
+        // does not; bounded by the projection
         let mut c = AircraftController::new(settings(bw, 10.0), &a, trim).expect("controller");
+        c.set_adaptation_frozen(true);
+        for _ in 0..400 {
+            c.update(&m, &hold, dt);
+        }
+        assert!((*c.observer1() - d).norm() < 1e-3 * d.norm(), "{} vs {d}", c.observer1());
+        let learnt = AircraftSettings { aero_scale_gain: 1.0, ..settings(bw, 10.0) };
+        let mut c = AircraftController::new(learnt, &a, trim).expect("controller");
         c.set_adaptation_frozen(true);
         for _ in 0..50 {
             c.update(&m, &hold, dt);
         }
-        assert_eq!(*c.observer1(), Vector3::zeros());
+        assert_eq!(c.aero_scale_estimate(), 1.0, "ŝ frozen with the networks");
+        c.set_adaptation_frozen(false);
+        for _ in 0..50 {
+            c.update(&m, &hold, dt);
+        }
+        assert!(c.aero_scale_estimate() != 1.0, "and learning once they are not");
         let mut c = AircraftController::new(settings(bw, 1e-3), &a, trim).expect("controller");
         for _ in 0..400 {
             c.update(&m, &hold, dt);
@@ -1225,6 +1272,8 @@ mod tests {
             nn2_channel_gain: [0.0; 3],
             actuator_bandwidth_radps: 0.0,
             oscillation_amplitude_deg: 0.0,
+            aero_scale_gain: 0.0,
+            observer1_bandwidth_radps: [0.0; 3],
             ..AircraftSettings::default()
         };
         let mut c = AircraftController::new(s, &a, trim).expect("controller");
@@ -1247,11 +1296,14 @@ mod tests {
         assert!((d - expect).norm() < 1e-12, "{d} vs {expect}");
         assert!(d[1].abs() > 1e-3, "the held state needs a pitching moment the model does not give: {d}");
         assert_eq!(d[2], 0.0, "a channel at bandwidth 0 stays off");
+        // it runs on while adaptation is frozen: a 0.1 rad/s jump of q in one step is a rate
         c.set_adaptation_frozen(true);
         let mut moved = m;
         moved.omega_b_radps = Vector3::new(0.0, 0.1, 0.0);
         c.update(&moved, &hold, dt);
-        assert_eq!(*c.observer2(), d, "frozen with the networks");
+        let jump = c.observer2()[1] - d[1];
+        let expect_jump = (1.0 - (-bw[1] * dt).exp()) * (0.1 / dt);
+        assert!((jump - expect_jump).abs() < 0.05 * expect_jump, "{jump} vs {expect_jump}");
         let bad = AircraftSettings { observer2_max_radps2: 0.0, ..s };
         assert!(AircraftController::new(bad, &a, trim).is_err());
     }

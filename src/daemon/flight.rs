@@ -122,6 +122,12 @@ pub fn core_for(
     }
     // the nominal model's per-group errors (the overall scale travels in the settings)
     let mut nominal = airframe.clone().with_aero_scales(plant.controller_aero());
+    if matches!(opts.baseline, Baseline::NoNn | Baseline::ExactModel | Baseline::Indi) {
+        // no estimation of Δ at all: the networks and ŝ freeze (below), the observers are off
+        settings.observer1_bandwidth_radps = [0.0; 3];
+        settings.observer2_bandwidth_radps = [0.0; 3];
+        settings.aero_scale_gain = 0.0;
+    }
     let flier = match opts.baseline {
         Baseline::Pid => Flier::Pid(Box::new(PidController::new(opts.pid.sharing(&settings), trim_point)?)),
         b => {
