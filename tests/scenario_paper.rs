@@ -83,6 +83,19 @@ fn the_aero_scale_estimate_finds_the_papers_model_error_and_the_observers_approx
     assert!(m.rms_deg.alpha < 0.5 * plain.rms_deg.alpha, "{} against {}", m.rms_deg.alpha, plain.rms_deg.alpha);
 }
 
+/// INDI flies the CFBS's outer loop with its model estimators (ŝ learns) but no network.
+#[test]
+fn indi_keeps_the_outer_loops_estimators_and_no_network() {
+    let sc = Scenario::load(&root("params/scenarios/paper.toml")).expect("paper scenario");
+    let opts = RunOptions { settings: AircraftSettings::default(), pid: Default::default(), baseline: Baseline::Indi };
+    let r = run(&sc, &Airframe::f16(), &opts).expect("run");
+    eprintln!("indi: {:?}", r.metrics);
+    assert!(!r.metrics.diverged);
+    let last = r.trace.rows.last().expect("rows");
+    assert!((last.aero_scale_estimate - 0.5).abs() < 0.15, "ŝ {}", last.aero_scale_estimate);
+    assert!(r.trace.rows.iter().all(|row| row.delta2_hat == [0.0; 3]), "NN2 never learns");
+}
+
 #[test]
 fn faithful_reproduction_with_the_papers_settings() {
     let paper = cfbs::params::load(&root("params/paper.toml")).expect("paper.toml");

@@ -19,15 +19,16 @@ use crate::control::ConfigError;
 pub enum Baseline {
     /// The controller under test, as configured.
     None,
-    /// The same, adaptation off (no network).
+    /// The same, adaptation and the estimators off (no network, no ŝ, d̂1, d̂2).
     NoNn,
-    /// The same gains on the exact model (aero scale 1), no network.
+    /// The same gains on the exact model (aero scale 1), no network, no estimator.
     ExactModel,
     /// The PX4-style PID cascade.
     Pid,
     /// The same CFBS with integral action on z1 instead of the networks (and θ̂ off).
     NoNnIntegral,
-    /// Incremental NDI on the rates with the same outer loop (networks and θ̂ off).
+    /// Incremental NDI on the rates with the same outer loop and its model estimators ŝ, d̂1
+    /// (networks, θ̂ and the gain-margin monitor off).
     Indi,
 }
 
@@ -122,7 +123,7 @@ pub fn core_for(
     }
     // the nominal model's per-group errors (the overall scale travels in the settings)
     let mut nominal = airframe.clone().with_aero_scales(plant.controller_aero());
-    if matches!(opts.baseline, Baseline::NoNn | Baseline::ExactModel | Baseline::Indi) {
+    if matches!(opts.baseline, Baseline::NoNn | Baseline::ExactModel) {
         // no estimation of Δ at all: the networks and ŝ freeze (below), the observers are off
         settings.observer1_bandwidth_radps = [0.0; 3];
         settings.observer2_bandwidth_radps = [0.0; 3];
@@ -159,6 +160,13 @@ pub fn core_for(
                 // the gain-margin monitor scales the CFBS's inversion; it made INDI depart
                 // more on the robustness campaign (27 → 35 of 500), so INDI flies without it
                 settings.oscillation_amplitude_deg = 0.0;
+                // INDI is not adaptive: no networks. It keeps the CFBS's outer loop with its
+                // model estimators (ŝ and d̂1; d̂2 feeds f2, which INDI's increments replace),
+                // the stronger peer: without them it departed 24 times in 1200 tuning runs,
+                // with them 7
+                settings.nn1_channel_gain = [0.0; 3];
+                settings.nn2_channel_gain = [0.0; 3];
+                settings.bias1_gain = 0.0;
             }
             if b == Baseline::ExactModel {
                 settings.aero_scale = 1.0;
@@ -170,7 +178,7 @@ pub fn core_for(
     };
     let config = CoreConfig { nominal_dt_s: scenario.plant.sample_time_s, ..CoreConfig::default() };
     let mut core = VehicleCore::new(flier, trim_point, setpoint_at(scenario, 0), config);
-    if matches!(opts.baseline, Baseline::NoNn | Baseline::ExactModel | Baseline::Indi) {
+    if matches!(opts.baseline, Baseline::NoNn | Baseline::ExactModel) {
         core.set_adaptation_frozen(true);
     }
     Ok(core)
