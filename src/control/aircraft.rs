@@ -420,19 +420,14 @@ pub struct AircraftController {
     theta: Vector3<f64>,
     /// The first block's adaptive bias b̂1, rad/s (kept across filter resets).
     bias1: Vector3<f64>,
-    /// The first block's disturbance observer d̂1, rad/s (kept across filter resets).
-    observer1: Vector3<f64>,
-    /// The second block's disturbance observer d̂2, rad/s² (kept across filter resets).
-    observer2: Vector3<f64>,
-    /// Its last sample: x2 and the model's ẋ2 = f2 + g2 u there (None after a reset).
-    observer2_last: Option<(Vector3<f64>, Vector3<f64>)>,
+    /// The first block's disturbance observer d̂1, rad/s.
+    observer1: RateObserver,
+    /// The second block's disturbance observer d̂2, rad/s².
+    observer2: RateObserver,
     /// The estimate ŝ of the nominal model's aerodynamic scale, relative to `aero_scale`.
     aero_scale_estimate: f64,
     /// ŝ's low-passed α residual and lift sensitivity (r̄, φ̄).
     aero_scale_filter: (f64, f64),
-    /// The observer's last sample: x1 and the model's ẋ1 = f1 + g1 x2 + Ŵ1ᵀζ1 there
-    /// (None after a reset: the next step only stores).
-    observer1_last: Option<(Vector3<f64>, Vector3<f64>)>,
     /// The nominal g2 and the surfaces of the last step, for θ̂'s update.
     last_g2: Option<(nalgebra::Matrix3<f64>, Vector3<f64>)>,
     /// INDI: the filtered body rates and surfaces, and the filtered rates of the last step.
@@ -467,6 +462,46 @@ impl StepFactors {
             observer1: Vector3::from(s.observer1_bandwidth_radps).map(lag),
             observer2: Vector3::from(s.observer2_bandwidth_radps).map(lag),
             aero_scale: lag(AERO_SCALE_FILTER_RADPS),
+        }
+    }
+}
+
+/// A first-order observer of what a block's model misses in its measured rates: the estimate
+/// (kept across filter resets) and the last sample, the state and the model's rate there (None
+/// after a reset: the next step only stores).
+#[derive(Debug, Clone, Copy, Default)]
+struct RateObserver {
+    estimate: Vector3<f64>,
+    last: Option<(Vector3<f64>, Vector3<f64>)>,
+}
+
+impl RateObserver {
+    /// Keeps the sample (`x`, `model_dot`) and returns the residual over the interval since the
+    /// last one (None on the first): the difference of x over `dt` (channel 2 the short way
+    /// when `wrap_last`) less the mean of the model's rate at both ends and `added`.
+    fn residual(
+        &mut self,
+        x: &Vector3<f64>,
+        model_dot: &Vector3<f64>,
+        added: &Vector3<f64>,
+        dt: Option<f64>,
+        wrap_last: bool,
+    ) -> Option<Vector3<f64>> {
+        let last = self.last.replace((*x, *model_dot));
+        let (dt, (x_prev, m_prev)) = (dt?, last?);
+        let mut dx = x - x_prev;
+        if wrap_last {
+            dx[2] = super::wrap_pi(dx[2]);
+        }
+        Some(dx / dt - (m_prev + model_dot) * 0.5 - added)
+    }
+
+    /// Moves the estimate towards `residual` by `gain` per channel, within ±`max`; a
+    /// non-finite step is dropped.
+    fn track(&mut self, residual: &Vector3<f64>, gain: &Vector3<f64>, max: f64) {
+        let next = self.estimate + (residual - self.estimate).component_mul(gain);
+        if next.iter().all(|v| v.is_finite()) {
+            self.estimate = next.map(|v| v.clamp(-max, max));
         }
     }
 }
@@ -541,10 +576,8 @@ impl AircraftController {
             power_pct,
             theta: Vector3::repeat(1.0),
             bias1: Vector3::zeros(),
-            observer1: Vector3::zeros(),
-            observer1_last: None,
-            observer2: Vector3::zeros(),
-            observer2_last: None,
+            observer1: RateObserver::default(),
+            observer2: RateObserver::default(),
             aero_scale_estimate: 1.0,
             aero_scale_filter: (0.0, 0.0),
             last_g2: None,
@@ -706,8 +739,8 @@ impl AircraftController {
     pub fn reset_filters(&mut self) {
         self.core.reset_filters();
         self.indi = None;
-        self.observer1_last = None;
-        self.observer2_last = None;
+        self.observer1.last = None;
+        self.observer2.last = None;
         self.initialized = false;
     }
 
@@ -740,12 +773,10 @@ impl AircraftController {
         self.airspeed_integral = 0.0;
         self.theta = Vector3::repeat(1.0);
         self.bias1 = Vector3::zeros();
-        self.observer1 = Vector3::zeros();
-        self.observer1_last = None;
+        self.observer1 = RateObserver::default();
+        self.observer2 = RateObserver::default();
         self.set_aero_scale_estimate(1.0);
         self.aero_scale_filter = (0.0, 0.0);
-        self.observer2 = Vector3::zeros();
-        self.observer2_last = None;
         self.oscillation_peaks = [Vector3::zeros(); 2];
         self.last_g2 = None;
         self.initialized = false;
@@ -763,7 +794,7 @@ impl AircraftController {
 
     /// The first block's disturbance observer d̂1, rad/s.
     pub fn observer1(&self) -> &Vector3<f64> {
-        &self.observer1
+        &self.observer1.estimate
     }
 
     /// d̂1 over the last interval [t_{k−1}, t_k]: the measured ẋ1 there is the (μ-wrapped)
@@ -777,29 +808,22 @@ impl AircraftController {
             return;
         }
         let model_dot = model.f1 + model.g1 * m.omega_b_radps;
-        if let (Some(dt), Some((x_prev, m_prev))) = (dt, self.observer1_last) {
-            let mut dx = x1 - x_prev;
-            dx[2] = super::wrap_pi(dx[2]);
-            let added = self.core.status().delta_hat[0] + self.bias1;
-            let residual = dx / dt - (m_prev + model_dot) * 0.5 - added;
-            self.update_aero_scale(residual[0], model, m.vt_mps, dt);
-            let mut a = self.step_factors(dt).observer1;
-            // μ is undefined at a vertical flight path, and its measured rate jumps there:
-            // the μ channel fades out as cos²γ
-            let cos_gamma = model.wind.gamma_rad.cos();
-            a[2] *= cos_gamma * cos_gamma;
-            let next = self.observer1 + (residual - self.observer1).component_mul(&a);
-            if next.iter().all(|v| v.is_finite()) {
-                let d = self.settings.observer1_max_radps;
-                self.observer1 = next.map(|v| v.clamp(-d, d));
-            }
-        }
-        self.observer1_last = Some((*x1, model_dot));
+        let added = self.core.status().delta_hat[0] + self.bias1;
+        let (Some(residual), Some(dt)) = (self.observer1.residual(x1, &model_dot, &added, dt, true), dt) else {
+            return;
+        };
+        self.update_aero_scale(residual[0], model, m.vt_mps, dt);
+        let mut a = self.step_factors(dt).observer1;
+        // μ is undefined at a vertical flight path, and its measured rate jumps there:
+        // the μ channel fades out as cos²γ
+        let cos_gamma = model.wind.gamma_rad.cos();
+        a[2] *= cos_gamma * cos_gamma;
+        self.observer1.track(&residual, &a, self.settings.observer1_max_radps);
     }
 
     /// The second block's disturbance observer d̂2, rad/s².
     pub fn observer2(&self) -> &Vector3<f64> {
-        &self.observer2
+        &self.observer2.estimate
     }
 
     /// d̂2 over the last interval, as d̂1 (without the μ fade): the measured ẋ2 is the
@@ -810,16 +834,12 @@ impl AircraftController {
             return;
         }
         let model_dot = model.f2 + model.g2 * self.u_surface;
-        if let (Some(dt), Some((x_prev, m_prev))) = (dt, self.observer2_last) {
-            let a = self.step_factors(dt).observer2;
-            let residual = (x2 - x_prev) / dt - (m_prev + model_dot) * 0.5 - self.core.status().delta_hat[1];
-            let next = self.observer2 + (residual - self.observer2).component_mul(&a);
-            if next.iter().all(|v| v.is_finite()) {
-                let d = self.settings.observer2_max_radps2;
-                self.observer2 = next.map(|v| v.clamp(-d, d));
-            }
-        }
-        self.observer2_last = Some((*x2, model_dot));
+        let added = self.core.status().delta_hat[1];
+        let (Some(residual), Some(dt)) = (self.observer2.residual(x2, &model_dot, &added, dt, false), dt) else {
+            return;
+        };
+        let a = self.step_factors(dt).observer2;
+        self.observer2.track(&residual, &a, self.settings.observer2_max_radps2);
     }
 
     /// The nominal model's aerodynamic scale estimate ŝ (relative to `aero_scale`).
@@ -964,7 +984,7 @@ impl AircraftController {
         // the last block flies g2 = g2n·diag(θ̂): u = diag(θ̂)⁻¹ g2n⁻¹ v
         let g2 = model.g2 * nalgebra::Matrix3::from_diagonal(&self.theta);
         let bm = BlockModel {
-            f: [model.f1 + self.bias1 + self.observer1, model.f2 + self.observer2],
+            f: [model.f1 + self.bias1 + self.observer1.estimate, model.f2 + self.observer2.estimate],
             g: [model.g1, g2],
             g_inv: [model.g1_inv, inverse_or_nan(&g2)],
         };
@@ -1035,7 +1055,7 @@ impl AircraftController {
         self.status.yc_dot = yc_dot;
         self.status.model = Some(model);
         self.status.effectiveness = self.theta;
-        self.status.delta1_estimate = self.status.core.delta_hat[0] + self.bias1 + self.observer1;
+        self.status.delta1_estimate = self.status.core.delta_hat[0] + self.bias1 + self.observer1.estimate;
         self.status.aero_scale_estimate = self.aero_scale_estimate;
         self.status.output = out;
         self.status.clamped = clamped;

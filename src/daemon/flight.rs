@@ -123,8 +123,8 @@ pub fn core_for(
     }
     // the nominal model's per-group errors (the overall scale travels in the settings)
     let mut nominal = airframe.clone().with_aero_scales(plant.controller_aero());
-    if matches!(opts.baseline, Baseline::NoNn | Baseline::ExactModel) {
-        // no estimation of Δ at all: the networks and ŝ freeze (below), the observers are off
+    if matches!(opts.baseline, Baseline::NoNn | Baseline::ExactModel | Baseline::NoNnIntegral) {
+        // no estimator of Δ but the networks (frozen below, or an integrator in no-nn-integral)
         settings.observer1_bandwidth_radps = [0.0; 3];
         settings.observer2_bandwidth_radps = [0.0; 3];
         settings.aero_scale_gain = 0.0;
@@ -144,11 +144,9 @@ pub fn core_for(
                 settings.update_law = crate::control::UpdateLaw::Compensated;
                 settings.nn_input = crate::control::aircraft::NnInput::TrackingError;
                 settings.effectiveness_gain = 0.0;
-                // the integrator stands in for every estimate of Δ1
+                // the integrator stands in for every estimate of Δ1 (the observers and ŝ are
+                // off above)
                 settings.bias1_gain = 0.0;
-                settings.observer1_bandwidth_radps = [0.0; 3];
-                settings.observer2_bandwidth_radps = [0.0; 3];
-                settings.aero_scale_gain = 0.0;
             }
             if b == Baseline::Indi {
                 settings.inner_loop = crate::control::aircraft::InnerLoop::Indi {
