@@ -118,6 +118,16 @@ pub struct AircraftSettings {
     /// inner loop's lag. A filter, not a learnt estimate: it keeps running while adaptation is
     /// frozen (a pause after a bad state), and the baselines without estimation turn it off.
     pub observer1_bandwidth_radps: [f64; 3],
+    /// The order of d̂1's low-pass: 1 (one lag at ωd) or 2 (two lags at ωd in series,
+    /// critically damped). The residual is a difference of measured angles, so its noise is
+    /// white up to the frame rate; the second lag rolls it off as 1/ω² instead of 1/ω, for
+    /// the same lag at the disturbances' frequencies at about twice the bandwidth.
+    pub observer1_order: u8,
+    /// Bumpless engagement of d̂1 and d̂2: at the first sample after construction or a full
+    /// reset the state is taken as steady (ẋ = 0), so each observer starts at the model's
+    /// residual there instead of at 0 and the first commands carry no step from the model
+    /// error. A filter reset (a gap) keeps the estimates.
+    pub observer_warm_start: bool,
     /// Bound on each channel of d̂1, rad/s.
     pub observer1_max_radps: f64,
     /// Online estimate of the nominal model's overall aerodynamic scale (1/s; 0 = off): ŝ
@@ -218,6 +228,8 @@ impl AircraftSettings {
             bias1_gain: 0.0,
             bias1_max_radps: 0.5,
             observer1_bandwidth_radps: [0.0; 3],
+            observer1_order: 1,
+            observer_warm_start: false,
             observer1_max_radps: 0.5,
             observer2_bandwidth_radps: [0.0; 3],
             observer2_max_radps2: 5.0,
@@ -298,7 +310,13 @@ impl Default for AircraftSettings {
             // half the gain (k1α 2.5 → 1.25: `cfbs tune` from the hand-picked start, 61
             // evaluations), which keeps the rate-limited corners out of their limit cycle
             aero_scale_gain: 0.55,
-            observer1_bandwidth_radps: [16.82, 0.0, 33.64],
+            // d̂1 through two lags (the measured angles' noise rolls off as 1/ω², so the
+            // bandwidth can triple: 16.8 / 33.6 → 50 / 67.3 rad/s), both observers engaged at
+            // the first state's residual (no step from the model error at engagement): the
+            // stop-13 lever rows; the tune from there failed validation and was not adopted
+            observer1_bandwidth_radps: [50.0, 0.0, 67.3],
+            observer1_order: 2,
+            observer_warm_start: true,
             observer2_bandwidth_radps: [2.0, 1.61, 2.0],
             // the rest as the paper-tuned preset: NN2 as in the paper, e = z, second-order
             // prefilter τ = 0.33 s, saturation compensation, aero scale 1 (the user's model)
@@ -472,7 +490,12 @@ impl StepFactors {
 #[derive(Debug, Clone, Copy, Default)]
 struct RateObserver {
     estimate: Vector3<f64>,
+    /// The first lag's output when the low-pass is of second order.
+    stage: Vector3<f64>,
     last: Option<(Vector3<f64>, Vector3<f64>)>,
+    /// Whether the estimate has been set since construction or a full reset (a filter reset
+    /// keeps it: it is still the best estimate after a gap).
+    started: bool,
 }
 
 impl RateObserver {
@@ -501,6 +524,32 @@ impl RateObserver {
     fn track(&mut self, residual: &Vector3<f64>, gain: &Vector3<f64>, max: f64) {
         let next = self.estimate + (residual - self.estimate).component_mul(gain);
         if next.iter().all(|v| v.is_finite()) {
+            self.estimate = next.map(|v| v.clamp(-max, max));
+        }
+    }
+
+    /// Bumpless engagement: on the very first sample the state is taken as steady (ẋ = 0), so
+    /// the estimate starts at the residual −(model's rate + `added`), weighted per channel by
+    /// `on` (0 for a channel that is off), within ±`max`; later calls do nothing until a full
+    /// reset.
+    fn warm(&mut self, model_dot: &Vector3<f64>, added: &Vector3<f64>, on: &Vector3<f64>, max: f64) {
+        if std::mem::replace(&mut self.started, true) {
+            return;
+        }
+        let start = (-(model_dot + added)).component_mul(on);
+        if start.iter().all(|v| v.is_finite()) {
+            self.estimate = start.map(|v| v.clamp(-max, max));
+            self.stage = self.estimate;
+        }
+    }
+
+    /// As [`track`](Self::track) through two lags in series: the first towards `residual`,
+    /// the estimate towards the first; both within ±`max`.
+    fn track2(&mut self, residual: &Vector3<f64>, gain: &Vector3<f64>, max: f64) {
+        let stage = self.stage + (residual - self.stage).component_mul(gain);
+        let next = self.estimate + (stage - self.estimate).component_mul(gain);
+        if stage.iter().chain(next.iter()).all(|v| v.is_finite()) {
+            self.stage = stage.map(|v| v.clamp(-max, max));
             self.estimate = next.map(|v| v.clamp(-max, max));
         }
     }
@@ -810,6 +859,12 @@ impl AircraftController {
         let model_dot = model.f1 + model.g1 * m.omega_b_radps;
         let added = self.core.status().delta_hat[0] + self.bias1;
         let (Some(residual), Some(dt)) = (self.observer1.residual(x1, &model_dot, &added, dt, true), dt) else {
+            if s.observer_warm_start {
+                let cos_gamma = model.wind.gamma_rad.cos();
+                let on = Vector3::from(s.observer1_bandwidth_radps).map(|w| f64::from(u8::from(w > 0.0)));
+                let on = Vector3::new(on[0], on[1], on[2] * cos_gamma * cos_gamma);
+                self.observer1.warm(&model_dot, &added, &on, s.observer1_max_radps);
+            }
             return;
         };
         self.update_aero_scale(residual[0], model, m.vt_mps, dt);
@@ -818,7 +873,12 @@ impl AircraftController {
         // the μ channel fades out as cos²γ
         let cos_gamma = model.wind.gamma_rad.cos();
         a[2] *= cos_gamma * cos_gamma;
-        self.observer1.track(&residual, &a, self.settings.observer1_max_radps);
+        let max = self.settings.observer1_max_radps;
+        if self.settings.observer1_order == 2 {
+            self.observer1.track2(&residual, &a, max);
+        } else {
+            self.observer1.track(&residual, &a, max);
+        }
     }
 
     /// The second block's disturbance observer d̂2, rad/s².
@@ -836,6 +896,11 @@ impl AircraftController {
         let model_dot = model.f2 + model.g2 * self.u_surface;
         let added = self.core.status().delta_hat[1];
         let (Some(residual), Some(dt)) = (self.observer2.residual(x2, &model_dot, &added, dt, false), dt) else {
+            let s = &self.settings;
+            if s.observer_warm_start {
+                let on = Vector3::from(s.observer2_bandwidth_radps).map(|w| f64::from(u8::from(w > 0.0)));
+                self.observer2.warm(&model_dot, &added, &on, s.observer2_max_radps2);
+            }
             return;
         };
         let a = self.step_factors(dt).observer2;
@@ -1073,6 +1138,12 @@ fn check_effectiveness(s: &AircraftSettings) -> Result<(), ConfigError> {
         check_non_negative(w, "first-block observer bandwidth")?;
     }
     check_positive(s.observer1_max_radps, "first-block observer bound")?;
+    if !matches!(s.observer1_order, 1 | 2) {
+        return Err(ConfigError::NonPositive {
+            what: "first-block observer order (1 or 2)",
+            value: f64::from(s.observer1_order),
+        });
+    }
     for w in s.observer2_bandwidth_radps {
         check_non_negative(w, "second-block observer bandwidth")?;
     }
@@ -1201,6 +1272,9 @@ mod tests {
             nn1_channel_gain: [0.0; 3],
             aero_scale_gain: 0.0,
             observer2_bandwidth_radps: [0.0; 3],
+            // one lag, from 0 (the second order and the bumpless start have their own tests)
+            observer1_order: 1,
+            observer_warm_start: false,
             ..AircraftSettings::default()
         };
         let hold = sp(m.alpha_rad.to_degrees(), 0.0, 238.9);
@@ -1280,6 +1354,115 @@ mod tests {
     }
 
     #[test]
+    fn a_bumpless_start_puts_both_observers_at_the_first_states_residual_and_a_gap_keeps_them() {
+        let (m, a, trim) = rig();
+        let dt = 0.005;
+        let settings = |warm: bool| AircraftSettings {
+            observer1_bandwidth_radps: [5.0, 0.0, 20.0],
+            observer2_bandwidth_radps: [2.0, 2.0, 2.0],
+            observer1_max_radps: 10.0,
+            observer2_max_radps2: 100.0,
+            observer_warm_start: warm,
+            nn1_channel_gain: [0.0; 3],
+            nn2_channel_gain: [0.0; 3],
+            aero_scale_gain: 0.0,
+            ..AircraftSettings::default()
+        };
+        let hold = sp(m.alpha_rad.to_degrees(), 0.0, 238.9);
+
+        let mut c = AircraftController::new(settings(true), &a, trim).expect("controller");
+        c.update(&m, &hold, dt);
+        let model = c.status().model.expect("model");
+        // the state taken as steady: d̂1 = −(f1 + g1 x2) on the channels that are on (γ = 0 here,
+        // so μ's fade is 1), d̂2 = −(f2 + g2 u) with u the trim surfaces (0 in this rig)
+        let r1 = -(model.f1 + model.g1 * m.omega_b_radps);
+        assert!(r1[0].abs() > 1e-3, "the level state is off the nominal trim: {r1}");
+        let d1 = *c.observer1();
+        assert!((d1[0] - r1[0]).abs() < 1e-12 && (d1[2] - r1[2]).abs() < 1e-12, "{d1} vs {r1}");
+        assert_eq!(d1[1], 0.0, "β's observer is off");
+        let r2 = -model.f2;
+        assert!(r2.norm() > 1e-3, "the nominal moments are not 0 off trim: {r2}");
+        assert!((*c.observer2() - r2).norm() < 1e-12, "{} vs {r2}", c.observer2());
+        // without it both start at 0
+        let mut cold = AircraftController::new(settings(false), &a, trim).expect("controller");
+        cold.update(&m, &hold, dt);
+        assert_eq!((*cold.observer1(), *cold.observer2()), (Vector3::zeros(), Vector3::zeros()));
+
+        // a gap (filter reset) keeps the estimates: the next sample only restarts the differences
+        for _ in 0..20 {
+            c.update(&m, &hold, dt);
+        }
+        let kept = (*c.observer1(), *c.observer2());
+        c.reset_filters();
+        let mut moved = m;
+        moved.alpha_rad += 0.05;
+        c.update(&moved, &hold, dt);
+        assert_eq!((*c.observer1(), *c.observer2()), kept);
+        // a full reset engages again from the state it sees then
+        c.reset();
+        c.update(&moved, &hold, dt);
+        let model = c.status().model.expect("model");
+        let r1 = -(model.f1 + model.g1 * moved.omega_b_radps);
+        assert!((c.observer1()[0] - r1[0]).abs() < 1e-12, "{} vs {r1}", c.observer1());
+    }
+
+    #[test]
+    fn the_second_order_first_block_observer_is_two_lags_in_series_and_rolls_off_noise() {
+        let (m, a, trim) = rig();
+        let dt = 0.005;
+        let settings = |order: u8, bw: f64| AircraftSettings {
+            observer1_bandwidth_radps: [bw, 0.0, 0.0],
+            observer1_order: order,
+            observer1_max_radps: 10.0,
+            nn1_channel_gain: [0.0; 3],
+            aero_scale_gain: 0.0,
+            observer2_bandwidth_radps: [0.0; 3],
+            observer_warm_start: false,
+            ..AircraftSettings::default()
+        };
+        let hold = sp(m.alpha_rad.to_degrees(), 0.0, 238.9);
+
+        // replay: the first lag towards the residual −(f1 before + f1 after)/2, d̂1 towards it
+        let bw: f64 = 20.0;
+        let gain = 1.0 - (-bw * dt).exp();
+        let mut c = AircraftController::new(settings(2, bw), &a, trim).expect("controller");
+        let (mut stage, mut expect) = (0.0, 0.0);
+        let mut last_f1: Option<f64> = None;
+        for _ in 0..400 {
+            c.update(&m, &hold, dt);
+            let f1 = c.status().model.expect("model").f1[0];
+            if let Some(prev) = last_f1 {
+                stage += (-(prev + f1) * 0.5 - stage) * gain;
+                expect += (stage - expect) * gain;
+            }
+            last_f1 = Some(f1);
+        }
+        assert!((c.observer1()[0] - expect).abs() < 1e-12, "{} vs {expect}", c.observer1()[0]);
+        assert!(expect.abs() > 1e-3, "the level state is off the nominal trim");
+
+        // α jittering by ±0.02° every frame (white at the frame rate): at the same bandwidth
+        // the second order passes far less of it into d̂1 than the first
+        let jitter = |order: u8| {
+            let mut c = AircraftController::new(settings(order, bw), &a, trim).expect("controller");
+            let mut d = Vec::new();
+            for k in 0..800 {
+                let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+                let noisy = Measurement { alpha_rad: m.alpha_rad + sign * 0.02f64.to_radians(), ..m };
+                c.update(&noisy, &hold, dt);
+                if k >= 400 {
+                    d.push(c.observer1()[0]);
+                }
+            }
+            d.windows(2).map(|w| (w[1] - w[0]).abs()).fold(0.0, f64::max)
+        };
+        let (first, second) = (jitter(1), jitter(2));
+        assert!(second < 0.2 * first, "frame-to-frame swing of d̂1: order 2 {second} vs order 1 {first}");
+
+        let bad = AircraftSettings { observer1_order: 3, ..settings(2, bw) };
+        assert!(AircraftController::new(bad, &a, trim).is_err());
+    }
+
+    #[test]
     fn the_second_block_observer_low_passes_the_model_residual_of_the_gyros() {
         let (m, a, trim) = rig();
         let dt = 0.005;
@@ -1294,6 +1477,7 @@ mod tests {
             oscillation_amplitude_deg: 0.0,
             aero_scale_gain: 0.0,
             observer1_bandwidth_radps: [0.0; 3],
+            observer_warm_start: false,
             ..AircraftSettings::default()
         };
         let mut c = AircraftController::new(s, &a, trim).expect("controller");

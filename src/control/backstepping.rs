@@ -313,7 +313,9 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
             self.propagate(dt, &input.u_applied);
         }
 
-        let mut s = CfbsStatus::<B, N>::default();
+        // written in place (every field, every block): the status is the step's output, and a
+        // copy of it is a memcpy of B·8·N + B + N values a step
+        let s = &mut self.status;
         for i in 0..B {
             let (xc, xc_dot) = if i == 0 {
                 (input.yc, input.yc_dot)
@@ -358,7 +360,7 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
         }
         s.u = s.alpha[B - 1];
 
-        if let Some((what, block)) = first_non_finite(&s) {
+        if let Some((what, block)) = first_non_finite(s) {
             self.faults += 1;
             self.reset_filters();
             self.status = CfbsStatus::default();
@@ -381,7 +383,6 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
         self.alpha_prev = s.alpha;
         self.g_prev = model.g;
         self.initialized = true;
-        self.status = s;
         Ok(s.u)
     }
 

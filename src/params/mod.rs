@@ -439,6 +439,30 @@ fn build() -> Vec<ParamDef> {
             |s| s.observer1_bandwidth_radps[2],
             |s, v| s.observer1_bandwidth_radps[2] = v
         ),
+        choice(
+            p!(
+                "CFBS_DOB1_ORDER",
+                1.0,
+                2.0,
+                "",
+                "First-block disturbance observer: order of its low-pass, 1 (one lag) or 2 (two lags in series at the same bandwidth: the angle noise rolls off as 1/w^2)",
+                |s| f64::from(s.observer1_order),
+                |s, v| s.observer1_order = if v == 2.0 { 2 } else { 1 }
+            ),
+            Apply::Live,
+        ),
+        choice(
+            p!(
+                "CFBS_DOB_WARM",
+                0.0,
+                1.0,
+                "",
+                "Disturbance observers: bumpless engagement, 1 = d1 and d2 start at the model's residual of the first (taken as steady) state, 0 = at zero",
+                |s| f64::from(u8::from(s.observer_warm_start)),
+                |s, v| s.observer_warm_start = v != 0.0
+            ),
+            Apply::Live,
+        ),
         p!(
             "CFBS_DOB1_MAX",
             0.001,
