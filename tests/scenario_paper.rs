@@ -83,6 +83,29 @@ fn the_aero_scale_estimate_finds_the_papers_model_error_and_the_observers_approx
     assert!(m.rms_deg.alpha < 0.5 * plain.rms_deg.alpha, "{} against {}", m.rms_deg.alpha, plain.rms_deg.alpha);
 }
 
+/// The bumpless start: engaged at trim with the paper's 2× aerodynamic model, the observers
+/// start at the model's residual, so the first rate command carries no step from the model
+/// error, and α stays closer to its reference in the first second.
+#[test]
+fn a_bumpless_start_takes_the_model_errors_step_out_of_the_first_commands() {
+    let sc = Scenario::load(&root("params/scenarios/paper.toml")).expect("paper scenario");
+    let first = |warm: bool| {
+        let settings = AircraftSettings { observer_warm_start: warm, ..AircraftSettings::default() };
+        let opts = RunOptions { settings, pid: Default::default(), baseline: Baseline::None };
+        let r = run(&sc, &Airframe::f16(), &opts).expect("run");
+        assert!(!r.metrics.diverged);
+        let q0 = r.trace.rows[0].x2c[1];
+        let alpha_err =
+            r.trace.rows.iter().filter(|row| row.t_s < 1.0).map(|row| row.x1_tilde[0].abs()).fold(0.0, f64::max);
+        (q0, alpha_err)
+    };
+    let (q_warm, a_warm) = first(true);
+    let (q_cold, a_cold) = first(false);
+    assert!(q_warm.abs() < 1e-9, "first q command with the bumpless start: {q_warm} rad/s");
+    assert!(q_cold.abs() > 1f64.to_radians(), "and the model error's step without it: {q_cold} rad/s");
+    assert!(a_warm < 0.85 * a_cold, "max |α − y_c| over the first second: {a_warm} against {a_cold} rad");
+}
+
 /// INDI flies the CFBS's outer loop with its model estimators (ŝ learns) but no network.
 #[test]
 fn indi_keeps_the_outer_loops_estimators_and_no_network() {
