@@ -525,6 +525,8 @@ impl RateObserver {
         let next = self.estimate + (residual - self.estimate).component_mul(gain);
         if next.iter().all(|v| v.is_finite()) {
             self.estimate = next.map(|v| v.clamp(-max, max));
+            // a live switch to two lags then starts from where one lag is
+            self.stage = self.estimate;
         }
     }
 
@@ -1457,6 +1459,17 @@ mod tests {
         };
         let (first, second) = (jitter(1), jitter(2));
         assert!(second < 0.2 * first, "frame-to-frame swing of d̂1: order 2 {second} vs order 1 {first}");
+
+        // a live switch from one lag to two starts from where one lag is: no bump
+        let mut c = AircraftController::new(settings(1, bw), &a, trim).expect("controller");
+        for _ in 0..400 {
+            c.update(&m, &hold, dt);
+        }
+        let before = c.observer1()[0];
+        c.set_settings(settings(2, bw)).expect("live switch");
+        c.update(&m, &hold, dt);
+        let after = c.observer1()[0];
+        assert!((after - before).abs() < 0.01 * before.abs(), "{before} → {after}");
 
         let bad = AircraftSettings { observer1_order: 3, ..settings(2, bw) };
         assert!(AircraftController::new(bad, &a, trim).is_err());
