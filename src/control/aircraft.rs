@@ -484,8 +484,8 @@ impl StepFactors {
     }
 }
 
-/// A first-order observer of what a block's model misses in its measured rates: the estimate
-/// (kept across filter resets) and the last sample, the state and the model's rate there (None
+/// An observer (one lag or two in series) of what a block's model misses in its measured
+/// rates: the estimate (kept across filter resets) and the last sample, the state and the model's rate there (None
 /// after a reset: the next step only stores).
 #[derive(Debug, Clone, Copy, Default)]
 struct RateObserver {
@@ -527,18 +527,27 @@ impl RateObserver {
             self.estimate = next.map(|v| v.clamp(-max, max));
             // a live switch to two lags then starts from where one lag is
             self.stage = self.estimate;
+            self.started = true;
         }
     }
 
     /// Bumpless engagement: on the very first sample the state is taken as steady (ẋ = 0), so
-    /// the estimate starts at the residual −(model's rate + `added`), weighted per channel by
-    /// `on` (0 for a channel that is off), within ±`max`; later calls do nothing until a full
-    /// reset.
-    fn warm(&mut self, model_dot: &Vector3<f64>, added: &Vector3<f64>, on: &Vector3<f64>, max: f64) {
+    /// the estimate starts at the residual −(model's rate + `added`) on the channels whose
+    /// bandwidth is not 0, weighted by `fade`, within ±`max`; once the estimate has been set
+    /// (here or by tracking) later calls do nothing until a full reset.
+    fn warm(
+        &mut self,
+        model_dot: &Vector3<f64>,
+        added: &Vector3<f64>,
+        bandwidth: &[f64; 3],
+        fade: &Vector3<f64>,
+        max: f64,
+    ) {
         if std::mem::replace(&mut self.started, true) {
             return;
         }
-        let start = (-(model_dot + added)).component_mul(on);
+        let on = Vector3::from(*bandwidth).map(|w| f64::from(u8::from(w > 0.0)));
+        let start = (-(model_dot + added)).component_mul(&on).component_mul(fade);
         if start.iter().all(|v| v.is_finite()) {
             self.estimate = start.map(|v| v.clamp(-max, max));
             self.stage = self.estimate;
@@ -553,6 +562,7 @@ impl RateObserver {
         if stage.iter().chain(next.iter()).all(|v| v.is_finite()) {
             self.stage = stage.map(|v| v.clamp(-max, max));
             self.estimate = next.map(|v| v.clamp(-max, max));
+            self.started = true;
         }
     }
 }
@@ -860,21 +870,18 @@ impl AircraftController {
         }
         let model_dot = model.f1 + model.g1 * m.omega_b_radps;
         let added = self.core.status().delta_hat[0] + self.bias1;
+        // μ is undefined at a vertical flight path, and its measured rate jumps there:
+        // the μ channel fades out as cos²γ
+        let cos_gamma = model.wind.gamma_rad.cos();
+        let fade = Vector3::new(1.0, 1.0, cos_gamma * cos_gamma);
         let (Some(residual), Some(dt)) = (self.observer1.residual(x1, &model_dot, &added, dt, true), dt) else {
             if s.observer_warm_start {
-                let cos_gamma = model.wind.gamma_rad.cos();
-                let on = Vector3::from(s.observer1_bandwidth_radps).map(|w| f64::from(u8::from(w > 0.0)));
-                let on = Vector3::new(on[0], on[1], on[2] * cos_gamma * cos_gamma);
-                self.observer1.warm(&model_dot, &added, &on, s.observer1_max_radps);
+                self.observer1.warm(&model_dot, &added, &s.observer1_bandwidth_radps, &fade, s.observer1_max_radps);
             }
             return;
         };
         self.update_aero_scale(residual[0], model, m.vt_mps, dt);
-        let mut a = self.step_factors(dt).observer1;
-        // μ is undefined at a vertical flight path, and its measured rate jumps there:
-        // the μ channel fades out as cos²γ
-        let cos_gamma = model.wind.gamma_rad.cos();
-        a[2] *= cos_gamma * cos_gamma;
+        let a = self.step_factors(dt).observer1.component_mul(&fade);
         let max = self.settings.observer1_max_radps;
         if self.settings.observer1_order == 2 {
             self.observer1.track2(&residual, &a, max);
@@ -900,8 +907,8 @@ impl AircraftController {
         let (Some(residual), Some(dt)) = (self.observer2.residual(x2, &model_dot, &added, dt, false), dt) else {
             let s = &self.settings;
             if s.observer_warm_start {
-                let on = Vector3::from(s.observer2_bandwidth_radps).map(|w| f64::from(u8::from(w > 0.0)));
-                self.observer2.warm(&model_dot, &added, &on, s.observer2_max_radps2);
+                let no_fade = Vector3::repeat(1.0);
+                self.observer2.warm(&model_dot, &added, &s.observer2_bandwidth_radps, &no_fade, s.observer2_max_radps2);
             }
             return;
         };
@@ -1400,6 +1407,15 @@ mod tests {
         moved.alpha_rad += 0.05;
         c.update(&moved, &hold, dt);
         assert_eq!((*c.observer1(), *c.observer2()), kept);
+        // turning the bumpless start on in flight does not make a later gap overwrite them
+        for _ in 0..20 {
+            cold.update(&m, &hold, dt);
+        }
+        cold.set_settings(settings(true)).expect("live");
+        let kept = (*cold.observer1(), *cold.observer2());
+        cold.reset_filters();
+        cold.update(&moved, &hold, dt);
+        assert_eq!((*cold.observer1(), *cold.observer2()), kept);
         // a full reset engages again from the state it sees then
         c.reset();
         c.update(&moved, &hold, dt);
