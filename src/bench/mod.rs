@@ -271,7 +271,7 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     }
     if opts.runs(Section::Controller) {
         note("controller step");
-        r.controller = Some(controller::measure_controller(&scenario, &airframe, if q { 3 } else { 25 })?);
+        r.controller = Some(controller::measure_controller(&scenario, &airframe, if q { 5 } else { 100 })?);
     }
     if opts.runs(Section::InProcess) {
         note("closed loop in process");
@@ -337,8 +337,9 @@ pub fn write_text(r: &BenchReport, out: &mut impl std::io::Write) -> std::io::Re
         let p = &c.parts_ns;
         writeln!(
             out,
-            "controller  {:.0} ns/step, {} allocations/step; model {:.0}, networks {:.0}, filters {:.0}, rest {:.0} ns",
+            "controller  {:.0} ns/step (fastest round {:.0}), {} allocations/step; model {:.0}, networks {:.0}, filters {:.0}, rest {:.0} ns",
             c.step_ns,
+            c.step_ns_best,
             fmt(c.allocations_per_step, 3),
             p.model,
             p.networks,

@@ -177,15 +177,12 @@ impl<const L: usize, const N: usize> Adaptation<L, N> {
         if self.frozen || dt.is_nan() || dt <= 0.0 {
             return;
         }
-        let decay = match self.decay {
-            Some((d, m)) if d == dt => m,
-            _ => {
-                let (cfg, sigma) = (&self.cfg, &self.channel_sigma);
-                let m = SMatrix::from_fn(|j, ch| (-cfg.gain[j] * cfg.sigma * sigma[ch] * dt).exp());
-                self.decay = Some((dt, m));
-                m
-            }
-        };
+        if self.decay.as_ref().is_none_or(|(d, _)| *d != dt) {
+            let (cfg, sigma) = (&self.cfg, &self.channel_sigma);
+            self.decay = Some((dt, SMatrix::from_fn(|j, ch| (-cfg.gain[j] * cfg.sigma * sigma[ch] * dt).exp())));
+        }
+        // read in place: a copy of the decay matrix per step costs as much as the update
+        let Some((_, decay)) = &self.decay else { return };
         for j in 0..L {
             let drive = dt * self.cfg.gain[j] * zeta[j];
             for ch in 0..N {

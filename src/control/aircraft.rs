@@ -872,7 +872,7 @@ impl AircraftController {
         let added = self.core.status().delta_hat[0] + self.bias1;
         // μ is undefined at a vertical flight path, and its measured rate jumps there:
         // the μ channel fades out as cos²γ
-        let cos_gamma = model.wind.gamma_rad.cos();
+        let cos_gamma = model.cos_gamma;
         let fade = Vector3::new(1.0, 1.0, cos_gamma * cos_gamma);
         let (Some(residual), Some(dt)) = (self.observer1.residual(x1, &model_dot, &added, dt, true), dt) else {
             if s.observer_warm_start {
@@ -934,7 +934,7 @@ impl AircraftController {
         }
         let w = &model.wind;
         let mass = self.nominal.airframe().mass.mass_kg;
-        let phi = -w.lift_n / (mass * vt_mps.max(1.0) * w.beta_rad.cos()) / self.aero_scale_estimate;
+        let phi = -w.lift_n / (mass * vt_mps.max(1.0) * model.cos_beta) / self.aero_scale_estimate;
         // both low-passed below the disturbances' band, so ŝ learns the steady lift error
         let a = self.step_factors(dt).aero_scale;
         let (rf, pf) = self.aero_scale_filter;

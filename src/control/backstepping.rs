@@ -65,6 +65,14 @@ use super::compensator::Compensator;
 use super::rbf::Rbf;
 use super::ConfigError;
 
+/// rem_euclid(2π), out of line: inlined, LLVM computes it on both paths of [`wrap_pi`] and
+/// keeps one (its software fmod then costs every call).
+#[cold]
+#[inline(never)]
+fn rem_tau(a: f64) -> f64 {
+    a.rem_euclid(std::f64::consts::TAU)
+}
+
 /// Wraps an angle (rad) to (−π, π].
 pub fn wrap_pi(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
@@ -77,7 +85,7 @@ pub fn wrap_pi(a: f64) -> f64 {
             a
         }
     } else {
-        a.rem_euclid(TAU)
+        rem_tau(a)
     };
     if r > PI {
         r - TAU
@@ -581,6 +589,20 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
 }
 
 fn first_non_finite<const B: usize, const N: usize>(s: &CfbsStatus<B, N>) -> Option<(&'static str, usize)> {
+    // the fast path: x·0 is 0 for every finite x and NaN otherwise, so one sum tells whether
+    // anything is non-finite (it cannot overflow); only then find what
+    let mut nan = 0.0;
+    for i in 0..B {
+        for v in [&s.xc[i], &s.xc_dot[i], &s.xi[i], &s.x_tilde[i], &s.delta_hat[i], &s.z[i], &s.alpha[i]] {
+            for x in v.iter() {
+                nan += x * 0.0;
+            }
+        }
+        nan += s.w_norm[i] * 0.0;
+    }
+    if nan == 0.0 {
+        return None;
+    }
     let fin = |v: &SVector<f64, N>| v.iter().all(|x| x.is_finite());
     for i in 0..B {
         let checks: [(&'static str, bool); 7] = [

@@ -10,7 +10,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use super::aero::ControlSplit;
-use super::wind::Trig;
+use super::wind::{mu_gamma_trig, Trig};
 use super::{AirState, Airframe, Surfaces, TableCache, WindAxes};
 
 /// f1, g1, g1⁻¹, f2, g2 at one state (SI, rad).
@@ -28,6 +28,10 @@ pub struct StrictFeedback {
     pub g2: Matrix3<f64>,
     /// The wind-axis quantities used.
     pub wind: WindAxes,
+    /// cos β of the state, so a user of the model needs no trigonometric call of its own.
+    pub cos_beta: f64,
+    /// cos γ (≥ 0) of the state.
+    pub cos_gamma: f64,
 }
 
 /// g1(α, β).
@@ -90,8 +94,7 @@ impl Airframe {
         let t = loads.thrust_n;
         let (sa, ca, sb, cb) = (trig.sa, trig.ca, trig.sb, trig.cb);
         let tb = sb / cb;
-        let (sm, cm) = wind.mu_rad.sin_cos();
-        let (sg, cg) = wind.gamma_rad.sin_cos();
+        let (sm, cm, sg, cg) = mu_gamma_trig(&trig);
         let tg = sg / cg;
         let (l, y) = (wind.lift_n, wind.side_n);
         let mv = m * v;
@@ -133,8 +136,8 @@ impl Airframe {
             0.0,
             c.c4 * lr + c.c9 * nr,
         );
-        let g1 = g1_from(sa, ca, cb, s.beta_rad.tan());
-        StrictFeedback { f1, g1, g1_inv: g1_inv_from(sa, ca, sb, cb), f2, g2, wind }
+        let g1 = g1_from(sa, ca, cb, tb);
+        StrictFeedback { f1, g1, g1_inv: g1_inv_from(sa, ca, sb, cb), f2, g2, wind, cos_beta: cb, cos_gamma: cg }
     }
 }
 

@@ -102,6 +102,23 @@ fn mu_trig(t: &Trig) -> f64 {
     t.s[0].atan2(t.c[0])
 }
 
+/// sin μ, cos μ, sin γ and cos γ of a state from its [`Trig`], with no trigonometric call:
+/// sin γ as [`sin_gamma`] gives it (clamped to [−1, 1]), cos γ = |(sin μ cos γ, cos μ cos γ)|
+/// ≥ 0 and (sin μ, cos μ) that pair over cos γ. At the vertical, where μ is undefined, μ = 0 as
+/// [`mu`] gives (atan2(0, 0)). Equal to the sines and cosines of [`mu`] and of asin(sin γ) to
+/// rounding.
+pub(crate) fn mu_gamma_trig(t: &Trig) -> (f64, f64, f64, f64) {
+    let m = mu_terms_trig(t);
+    let (smcg, cmcg) = (m.s[0], m.c[0]);
+    let cg = (smcg * smcg + cmcg * cmcg).sqrt();
+    let sg = sin_gamma_trig(t).clamp(-1.0, 1.0);
+    if cg > 0.0 {
+        (smcg / cg, cmcg / cg, sg, cg)
+    } else {
+        (0.0, 1.0, sg, cg)
+    }
+}
+
 /// Partial derivatives of μ with respect to (α, β, φ, θ).
 pub fn mu_partials(alpha: f64, beta: f64, phi: f64, theta: f64) -> [f64; 4] {
     mu_partials_trig(&Trig::new(alpha, beta, phi, theta))
@@ -181,6 +198,33 @@ impl WindAxes {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mu_and_gamma_sines_from_the_direction_cosines_equal_those_of_the_angles() {
+        let mut n = 0;
+        for a in [-0.3, 0.0, 0.17, 0.6] {
+            for b in [-0.2, 0.0, 0.05] {
+                for p in [-3.0, -1.2, 0.0, 0.7, 2.9] {
+                    for t in [-1.5, -0.4, 0.0, 0.3, 1.2, 1.5] {
+                        let tr = Trig::new(a, b, p, t);
+                        let (sm, cm, sg, cg) = mu_gamma_trig(&tr);
+                        let (mu, gamma) = (mu(a, b, p, t), sin_gamma(a, b, p, t).clamp(-1.0, 1.0).asin());
+                        for (got, want) in [(sm, mu.sin()), (cm, mu.cos()), (sg, gamma.sin()), (cg, gamma.cos())] {
+                            assert!((got - want).abs() < 1e-12, "α {a} β {b} φ {p} θ {t}: {got} against {want}");
+                        }
+                        n += 1;
+                    }
+                }
+            }
+        }
+        assert_eq!(n, 360);
+        // straight up (γ = 90°): μ is undefined and taken as 0, as `mu` gives it
+        let (sm, cm, sg, cg) = mu_gamma_trig(&Trig::new(0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2));
+        assert!(
+            sm.abs() < 1e-12 && (cm - 1.0).abs() < 1e-12 && (sg - 1.0).abs() < 1e-15 && cg < 1e-12,
+            "{sm} {cm} {sg} {cg}"
+        );
+    }
 
     #[test]
     fn mu_partials_match_finite_differences() {
