@@ -168,6 +168,10 @@ pub struct AircraftSettings {
     pub oscillation_window_s: f64,
     /// The time constant of θ̂'s return to 1 once the oscillation has stopped, s.
     pub oscillation_recovery_s: f64,
+    /// The monitor's low-pass on the command-vs-actuator difference before its peak detectors,
+    /// rad/s (0 = none): a limit cycle runs at 1–3 Hz, the angle noise the command carries at
+    /// the frame rate, and unfiltered that noise alone can swing past the threshold.
+    pub oscillation_filter_radps: f64,
 }
 
 /// How the last block turns the filtered rate command into surfaces.
@@ -243,6 +247,7 @@ impl AircraftSettings {
             oscillation_gain: 2.0,
             oscillation_window_s: 0.5,
             oscillation_recovery_s: 10.0,
+            oscillation_filter_radps: 0.0,
         }
     }
 }
@@ -428,6 +433,8 @@ pub struct AircraftController {
     u_surface: Vector3<f64>,
     /// The gain-margin monitor's peak detectors of u_applied − u_surface, above and below, rad.
     oscillation_peaks: [Vector3<f64>; 2],
+    /// The monitor's low-passed command-vs-actuator difference, rad.
+    oscillation_lp: Vector3<f64>,
     /// The exponential step factors of the last dt and settings, so a steady dt costs no `exp`.
     step_factors: StepFactors,
     /// The airspeed hold's integral, throttle.
@@ -462,6 +469,8 @@ struct StepFactors {
     actuator: f64,
     /// The gain-margin monitor's peak decay.
     window: f64,
+    /// The gain-margin monitor's low-pass (1 = none).
+    oscillation_lp: f64,
     /// d̂1 per channel.
     observer1: Vector3<f64>,
     /// d̂2 per channel.
@@ -477,6 +486,7 @@ impl StepFactors {
             dt,
             actuator: lag(s.actuator_bandwidth_radps),
             window: (-dt / s.oscillation_window_s).exp(),
+            oscillation_lp: if s.oscillation_filter_radps > 0.0 { lag(s.oscillation_filter_radps) } else { 1.0 },
             observer1: Vector3::from(s.observer1_bandwidth_radps).map(lag),
             observer2: Vector3::from(s.observer2_bandwidth_radps).map(lag),
             aero_scale: lag(AERO_SCALE_FILTER_RADPS),
@@ -632,6 +642,7 @@ impl AircraftController {
             u_applied: trim.surfaces.to_vector(),
             u_surface: trim.surfaces.to_vector(),
             oscillation_peaks: [Vector3::zeros(); 2],
+            oscillation_lp: Vector3::zeros(),
             step_factors: StepFactors::at(&settings, f64::NAN),
             airspeed_integral: 0.0,
             power_pct,
@@ -839,6 +850,7 @@ impl AircraftController {
         self.set_aero_scale_estimate(1.0);
         self.aero_scale_filter = (0.0, 0.0);
         self.oscillation_peaks = [Vector3::zeros(); 2];
+        self.oscillation_lp = Vector3::zeros();
         self.last_g2 = None;
         self.initialized = false;
     }
@@ -992,12 +1004,17 @@ impl AircraftController {
         if self.settings.oscillation_amplitude_deg == 0.0 || self.settings.actuator_bandwidth_radps == 0.0 {
             return;
         }
-        let decay = self.step_factors(dt).window;
+        let f = self.step_factors(dt);
+        let (decay, lp) = (f.window, f.oscillation_lp);
         let s = &self.settings;
         let a0 = s.oscillation_amplitude_deg.to_radians();
         let [up, down] = &mut self.oscillation_peaks;
         for i in 0..3 {
-            let e = self.u_applied[i] - self.u_surface[i];
+            let raw = self.u_applied[i] - self.u_surface[i];
+            let e = if lp < 1.0 { self.oscillation_lp[i] + (raw - self.oscillation_lp[i]) * lp } else { raw };
+            if e.is_finite() {
+                self.oscillation_lp[i] = e;
+            }
             up[i] = (up[i] * decay).max(e);
             down[i] = (down[i] * decay).max(-e);
             let a = up[i].min(down[i]);
@@ -1179,7 +1196,8 @@ fn check_effectiveness(s: &AircraftSettings) -> Result<(), ConfigError> {
     check_non_negative(s.oscillation_amplitude_deg, "oscillation amplitude")?;
     check_positive(s.oscillation_gain, "oscillation gain")?;
     check_positive(s.oscillation_window_s, "oscillation window")?;
-    check_positive(s.oscillation_recovery_s, "oscillation recovery")
+    check_positive(s.oscillation_recovery_s, "oscillation recovery")?;
+    check_non_negative(s.oscillation_filter_radps, "oscillation filter bandwidth")
 }
 
 fn inverse_or_nan(g: &nalgebra::Matrix3<f64>) -> nalgebra::Matrix3<f64> {
@@ -1614,5 +1632,21 @@ mod tests {
         off.settings.oscillation_amplitude_deg = 0.0;
         fly(&mut off, &|k| if (k / 40) % 2 == 0 { 0.35 } else { -0.35 }, 400);
         assert_eq!(off.effectiveness()[1], 1.0);
+
+        // frame-rate alternation of ±8° (what angle noise does to a command) reads as an
+        // oscillation to the bare monitor; behind its 10 rad/s low-pass it is 0.2°, while the
+        // 2.5 Hz limit cycle still passes
+        let noise = |k: usize| if k % 2 == 0 { 8f64.to_radians() } else { -8f64.to_radians() };
+        let (mut bare, _) = level();
+        fly(&mut bare, &noise, 400);
+        assert!(bare.effectiveness()[1] > 1.2, "{}", bare.effectiveness()[1]);
+        let (mut lp, _) = level();
+        lp.set_settings(AircraftSettings { oscillation_filter_radps: 10.0, ..*lp.settings() }).expect("valid");
+        fly(&mut lp, &noise, 400);
+        assert_eq!(lp.effectiveness()[1], 1.0);
+        fly(&mut lp, &|k| if (k / 40) % 2 == 0 { 20f64.to_radians() } else { -20f64.to_radians() }, 400);
+        assert!(lp.effectiveness()[1] > 1.3, "{}", lp.effectiveness()[1]);
+        let bad = AircraftSettings { oscillation_filter_radps: -1.0, ..AircraftSettings::default() };
+        assert!(AircraftController::new(bad, &Airframe::f16(), TrimPoint::default()).is_err());
     }
 }

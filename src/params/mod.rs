@@ -625,6 +625,15 @@ fn build() -> Vec<ParamDef> {
             |s| s.oscillation_recovery_s,
             |s, v| s.oscillation_recovery_s = v
         ),
+        p!(
+            "CFBS_OSC_LP",
+            0.0,
+            500.0,
+            "rad/s",
+            "Gain-margin monitor: low-pass on the command-vs-actuator difference before the peak detectors (0 = none)",
+            |s| s.oscillation_filter_radps,
+            |s, v| s.oscillation_filter_radps = v
+        ),
         p!("SURF_LIM_AIL", 1.0, 30.0, "deg", "Aileron deflection limit", |s| s.surface_limit[0] / D, |s, v| s
             .surface_limit[0] =
             v * D),
