@@ -14,7 +14,7 @@ const JSBSIM_ANCHOR: &str = include_str!("../../scripts/jsbsim_anchor.py");
 #[derive(Debug, Clone, Serialize)]
 pub struct SimFigures {
     /// Frames/s of trimmed open-loop flight at the default integrator and frame (the best of the
-    /// same number of runs as JSBSim's).
+    /// same number of runs as JSBSim's, taken in turns with them).
     pub frames_per_s: f64,
     /// The frame, s.
     pub frame_s: f64,
@@ -29,18 +29,11 @@ pub struct SimFigures {
 }
 
 /// Frames/s of `seconds` of trimmed open-loop flight at the paper's condition (sim-bridge's
-/// own benchmark: default settings, the trim command, every frame a full `Simulator::step`).
-/// The best of `repeats` runs, as the anchor reports JSBSim's.
-fn open_loop(seconds: f64, repeats: u32) -> Result<(f64, f64), BenchError> {
-    let mut best: Option<sim_bridge::bench::OpenLoopReport> = None;
-    for _ in 0..repeats.max(1) {
-        let r = sim_bridge::bench::open_loop(seconds).map_err(|e| BenchError::Setup(e.to_string()))?;
-        if best.is_none_or(|b| r.frames_per_s > b.frames_per_s) {
-            best = Some(r);
-        }
-    }
-    let b = best.ok_or_else(|| BenchError::Setup("no open-loop run".into()))?;
-    Ok((b.frames_per_s, b.frame_s))
+/// own benchmark: default settings, the trim command, every frame a full `Simulator::step`),
+/// and the frame, s.
+fn open_loop(seconds: f64) -> Result<(f64, f64), BenchError> {
+    let r = sim_bridge::bench::open_loop(seconds).map_err(|e| BenchError::Setup(e.to_string()))?;
+    Ok((r.frames_per_s, r.frame_s))
 }
 
 fn default_python() -> std::path::PathBuf {
@@ -76,13 +69,28 @@ fn jsbsim(python: &Path, seconds: f64, frame_s: f64, repeats: u32) -> Result<(f6
 }
 
 /// Both figures; `python` may import `jsbsim` (default: `.venv/bin/python`, else `python3`).
-/// `seconds` of flight each, JSBSim's the best of `repeats`.
+/// `seconds` of flight each, the best of `repeats` runs each, taken in turns (ours, JSBSim's,
+/// ours, ...) so that a phase of a shared machine at half speed falls on both alike.
 pub fn measure(seconds: f64, repeats: u32, python: Option<&Path>) -> Result<SimFigures, BenchError> {
-    let (frames_per_s, frame_s) = open_loop(seconds, repeats)?;
     let python = python.map_or_else(default_python, Path::to_path_buf);
-    let (jsbsim_frames_per_s, jsbsim_version, jsbsim_note) = match jsbsim(&python, seconds, frame_s, repeats) {
-        Ok((f, v)) => (Some(f), Some(v), None),
-        Err(e) => (None, None, Some(e)),
+    let (mut frames_per_s, mut frame_s) = (0.0f64, 0.0);
+    let mut best: Option<(f64, String)> = None;
+    let mut why_not: Option<String> = None;
+    for _ in 0..repeats.max(1) {
+        let (f, dt) = open_loop(seconds)?;
+        (frames_per_s, frame_s) = (frames_per_s.max(f), dt);
+        // once it cannot run, JSBSim is not asked again
+        if why_not.is_none() {
+            match jsbsim(&python, seconds, frame_s, 1) {
+                Ok((f, v)) if best.as_ref().is_none_or(|(b, _)| f > *b) => best = Some((f, v)),
+                Ok(_) => {}
+                Err(e) => why_not = Some(e),
+            }
+        }
+    }
+    let (jsbsim_frames_per_s, jsbsim_version, jsbsim_note) = match best {
+        Some((f, v)) => (Some(f), Some(v), None),
+        None => (None, None, why_not),
     };
     Ok(SimFigures {
         frames_per_s,

@@ -1030,11 +1030,18 @@ impl AircraftController {
     }
 
     /// The step factors for `dt`, computed when dt changes.
-    fn step_factors(&mut self, dt: f64) -> StepFactors {
+    #[inline]
+    fn step_factors(&mut self, dt: f64) -> &StepFactors {
         if self.step_factors.dt != dt {
-            self.step_factors = StepFactors::at(&self.settings, dt);
+            self.refresh_step_factors(dt);
         }
-        self.step_factors
+        &self.step_factors
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn refresh_step_factors(&mut self, dt: f64) {
+        self.step_factors = StepFactors::at(&self.settings, dt);
     }
 
     /// The assumed actuators over the last interval: first order towards the last command,

@@ -529,6 +529,23 @@ mod tests {
     }
 
     #[test]
+    fn the_density_power_law_taken_through_exp_and_ln_is_powf_to_rounding() {
+        let atm = &Airframe::f16().atmosphere;
+        let n = atm.density_exponent;
+        for k in 0..=200 {
+            let h = k as f64 * 100.0;
+            let tfac: f64 = 1.0 - atm.temperature_lapse_per_m * h;
+            let want = atm.sea_level_density_kg_m3 * tfac.powf(n);
+            let got = atm.air_data(h, 200.0).density_kg_m3;
+            assert!((got - want).abs() <= 1e-14 * want, "{h} m: {got} against {want}");
+        }
+        // at and beyond the law's end (tfac = 0): 0, then NaN, as powf gives them
+        let top = 1.0 / atm.temperature_lapse_per_m;
+        assert_eq!(atm.air_data(top, 200.0).density_kg_m3, 0.0);
+        assert!(atm.air_data(top * 1.1, 200.0).density_kg_m3.is_nan());
+    }
+
+    #[test]
     fn atmosphere_matches_the_book_at_sea_level_and_10000_ft() {
         let a = Airframe::f16();
         let sl = a.air_data(0.0, 502.0 * 0.3048);
