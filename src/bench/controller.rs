@@ -91,7 +91,7 @@ fn pass_ns(n: usize, f: &mut impl FnMut(usize)) -> f64 {
 
 /// Measures the defaults on the paper scenario: `rounds` rounds over its 4000 frames, each
 /// round one pass of the whole step and one of each part, so that the step and its parts see
-/// the same machine (on a shared VM, a neighbour halves the speed for tenths of a second:
+/// the same machine (on a shared VM, a neighbour halves the speed for seconds or minutes:
 /// passes timed back to back at different moments disagreed by 2x).
 pub fn measure_controller(
     scenario: &Scenario,

@@ -47,7 +47,7 @@ impl Atmosphere {
             self.sea_level_temperature_k * tfac
         };
         // tfac^n as e^(n ln tfac): `powf` costs three times as much (the frame takes it 4 times);
-        // the same at tfac = 0 (0) and below (NaN), within 1e-15 elsewhere (test)
+        // the same at tfac = 0 (0) and below (NaN), within 1e-14 elsewhere (test)
         let density_kg_m3 = self.sea_level_density_kg_m3 * (self.density_exponent * tfac.ln()).exp();
         let speed_of_sound_mps = (self.gamma_air * self.gas_constant_j_per_kg_k * temperature_k).sqrt();
         AirData {
