@@ -212,18 +212,28 @@ fn default_run_options() -> crate::scenario::runner::RunOptions {
     }
 }
 
-fn in_process(scenario: &Scenario, airframe: &Airframe, repeats: usize) -> Result<InProcessFigures, BenchError> {
+/// The paper scenario flown in process at least `repeats` times and for at least `min_wall_s`:
+/// the thread's CPU clock (schedstat) ticks in 10 ms steps on some kernels, so five 12 ms
+/// flights read as 60 ms or 70 ms; two seconds of flying make that step 0.5 %.
+fn in_process(
+    scenario: &Scenario,
+    airframe: &Airframe,
+    repeats: usize,
+    min_wall_s: f64,
+) -> Result<InProcessFigures, BenchError> {
     let opts = default_run_options();
     let t0 = thread_cpu_s();
     let wall = std::time::Instant::now();
-    let mut frames = 0;
-    for _ in 0..repeats {
+    let (mut frames, mut runs) = (0, 0);
+    while runs < repeats || wall.elapsed().as_secs_f64() < min_wall_s {
         let r =
             crate::scenario::runner::run(scenario, airframe, &opts).map_err(|e| BenchError::Flight(e.to_string()))?;
         frames += r.steps;
+        runs += 1;
     }
     let cpu = match (t0, thread_cpu_s()) {
-        (Some(a), Some(b)) => b - a,
+        // a kernel without schedstats reads 0 throughout: the wall clock then
+        (Some(a), Some(b)) if b > a => b - a,
         _ => wall.elapsed().as_secs_f64(),
     };
     Ok(InProcessFigures { sim_s_per_cpu_s: frames as f64 * scenario.plant.sample_time_s / cpu, frames })
@@ -275,7 +285,7 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     }
     if opts.runs(Section::InProcess) {
         note("closed loop in process");
-        r.in_process = Some(in_process(&scenario, &airframe, if q { 1 } else { 5 })?);
+        r.in_process = Some(in_process(&scenario, &airframe, if q { 1 } else { 5 }, if q { 0.0 } else { 2.0 })?);
     }
     if opts.runs(Section::Lockstep) {
         note("lockstep over loopback UDP, and the ping-pong");
