@@ -588,39 +588,37 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
     }
 }
 
+/// Block `i`'s status fields, named as a fault reports them, in the order they are checked.
+fn block_fields<const B: usize, const N: usize>(s: &CfbsStatus<B, N>, i: usize) -> [(&'static str, &[f64]); 8] {
+    [
+        ("command", s.xc[i].as_slice()),
+        ("command", s.xc_dot[i].as_slice()),
+        ("compensator", s.xi[i].as_slice()),
+        ("weights", std::slice::from_ref(&s.w_norm[i])),
+        ("tracking error", s.x_tilde[i].as_slice()),
+        ("network estimate", s.delta_hat[i].as_slice()),
+        ("compensated error", s.z[i].as_slice()),
+        ("virtual control", s.alpha[i].as_slice()),
+    ]
+}
+
 fn first_non_finite<const B: usize, const N: usize>(s: &CfbsStatus<B, N>) -> Option<(&'static str, usize)> {
     // the fast path: x·0 is 0 for every finite x and NaN otherwise, so one sum tells whether
     // anything is non-finite (it cannot overflow); only then find what
     let mut nan = 0.0;
     for i in 0..B {
-        for v in [&s.xc[i], &s.xc_dot[i], &s.xi[i], &s.x_tilde[i], &s.delta_hat[i], &s.z[i], &s.alpha[i]] {
-            for x in v.iter() {
+        for (_, v) in block_fields(s, i) {
+            for x in v {
                 nan += x * 0.0;
             }
         }
-        nan += s.w_norm[i] * 0.0;
     }
     if nan == 0.0 {
         return None;
     }
-    let fin = |v: &SVector<f64, N>| v.iter().all(|x| x.is_finite());
-    for i in 0..B {
-        let checks: [(&'static str, bool); 7] = [
-            ("command", fin(&s.xc[i]) && fin(&s.xc_dot[i])),
-            ("compensator", fin(&s.xi[i])),
-            ("weights", s.w_norm[i].is_finite()),
-            ("tracking error", fin(&s.x_tilde[i])),
-            ("network estimate", fin(&s.delta_hat[i])),
-            ("compensated error", fin(&s.z[i])),
-            ("virtual control", fin(&s.alpha[i])),
-        ];
-        for (what, ok) in checks {
-            if !ok {
-                return Some((what, i));
-            }
-        }
-    }
-    None
+    (0..B).find_map(|i| {
+        block_fields(s, i).into_iter().find(|(_, v)| !v.iter().all(|x| x.is_finite())).map(|(what, _)| (what, i))
+    })
 }
 
 #[cfg(test)]
@@ -1004,6 +1002,23 @@ mod tests {
             late_on < 2e-2 && late_on < 0.5 * late_off,
             "late tracking error with compensation {late_on:.2e} vs without {late_off:.2e}"
         );
+    }
+
+    #[test]
+    fn the_first_non_finite_field_is_named_with_its_block() {
+        let mut s = CfbsStatus::<2, 2>::default();
+        assert_eq!(first_non_finite(&s), None);
+        s.z[1][0] = f64::NAN;
+        assert_eq!(first_non_finite(&s), Some(("compensated error", 1)));
+        s.w_norm[1] = f64::INFINITY;
+        assert_eq!(first_non_finite(&s), Some(("weights", 1)), "checked before the errors");
+        s.xc_dot[0][1] = f64::NEG_INFINITY;
+        assert_eq!(first_non_finite(&s), Some(("command", 0)), "block 0 first");
+        // large but finite values are not a fault (x·0 cannot overflow)
+        let mut big = CfbsStatus::<2, 2>::default();
+        big.alpha[0] = SVector::repeat(f64::MAX);
+        big.alpha[1] = SVector::repeat(f64::MAX);
+        assert_eq!(first_non_finite(&big), None);
     }
 
     #[test]
