@@ -87,14 +87,15 @@ impl Airframe {
         let (loads, zero_moment, split) = self.loads_split_with(s, u, xcg_chord, cache);
         // one set of sines and cosines for the wind axes, f1, g1 and g1⁻¹
         let trig = Trig::new(s.alpha_rad, s.beta_rad, s.phi_rad, s.theta_rad);
-        let wind = WindAxes::with_trig(s, &loads, &trig);
+        let mg = mu_gamma_trig(&trig);
+        let wind = WindAxes::with_mu_gamma(s, &loads, &trig, &mg);
         let m = self.mass.mass_kg;
         let g = self.mass.gravity_mps2;
         let v = s.vt_mps;
         let t = loads.thrust_n;
         let (sa, ca, sb, cb) = (trig.sa, trig.ca, trig.sb, trig.cb);
         let tb = sb / cb;
-        let (sm, cm, sg, cg) = mu_gamma_trig(&trig);
+        let (sm, cm, sg, cg) = (mg.sin_mu, mg.cos_mu, mg.sin_gamma, mg.cos_gamma);
         let tg = sg / cg;
         let (l, y) = (wind.lift_n, wind.side_n);
         let mv = m * v;

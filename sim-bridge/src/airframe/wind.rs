@@ -97,26 +97,34 @@ pub fn mu(alpha: f64, beta: f64, phi: f64, theta: f64) -> f64 {
     t.s[0].atan2(t.c[0])
 }
 
-fn mu_trig(t: &Trig) -> f64 {
-    let t = mu_terms_trig(t);
-    t.s[0].atan2(t.c[0])
+/// μ and γ of a state and their sines and cosines, from one evaluation of its direction
+/// cosines.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct MuGamma {
+    /// μ in (−π, π], as [`mu`] gives it, rad.
+    pub(crate) mu: f64,
+    /// γ = asin(sin γ), sin γ as [`sin_gamma`] gives it clamped to [−1, 1], rad.
+    pub(crate) gamma: f64,
+    /// sin μ: sin μ cos γ over cos γ, no trigonometric call. At the vertical, where μ is
+    /// undefined, 0 (and cos μ 1), as μ = atan2(0, 0) = 0 gives.
+    pub(crate) sin_mu: f64,
+    /// cos μ.
+    pub(crate) cos_mu: f64,
+    /// sin γ.
+    pub(crate) sin_gamma: f64,
+    /// cos γ = |(sin μ cos γ, cos μ cos γ)| ≥ 0.
+    pub(crate) cos_gamma: f64,
 }
 
-/// sin μ, cos μ, sin γ and cos γ of a state from its [`Trig`], with no trigonometric call:
-/// sin γ as [`sin_gamma`] gives it (clamped to [−1, 1]), cos γ = |(sin μ cos γ, cos μ cos γ)|
-/// ≥ 0 and (sin μ, cos μ) that pair over cos γ. At the vertical, where μ is undefined, μ = 0 as
-/// [`mu`] gives (atan2(0, 0)). Equal to the sines and cosines of [`mu`] and of asin(sin γ) to
-/// rounding.
-pub(crate) fn mu_gamma_trig(t: &Trig) -> (f64, f64, f64, f64) {
+/// [`MuGamma`] from the state's [`Trig`]: the angles bit for bit as [`mu`] and asin of
+/// [`sin_gamma`] give them, their sines and cosines equal to theirs to rounding.
+pub(crate) fn mu_gamma_trig(t: &Trig) -> MuGamma {
     let m = mu_terms_trig(t);
     let (smcg, cmcg) = (m.s[0], m.c[0]);
     let cg = (smcg * smcg + cmcg * cmcg).sqrt();
     let sg = sin_gamma_trig(t).clamp(-1.0, 1.0);
-    if cg > 0.0 {
-        (smcg / cg, cmcg / cg, sg, cg)
-    } else {
-        (0.0, 1.0, sg, cg)
-    }
+    let (sin_mu, cos_mu) = if cg > 0.0 { (smcg / cg, cmcg / cg) } else { (0.0, 1.0) };
+    MuGamma { mu: smcg.atan2(cmcg), gamma: sg.asin(), sin_mu, cos_mu, sin_gamma: sg, cos_gamma: cg }
 }
 
 /// Partial derivatives of μ with respect to (α, β, φ, θ).
@@ -179,14 +187,19 @@ impl WindAxes {
 
     /// [`WindAxes::new`] given the [`Trig`] of `s`.
     pub(crate) fn with_trig(s: &AirState, loads: &Loads, t: &Trig) -> Self {
+        Self::with_mu_gamma(s, loads, t, &mu_gamma_trig(t))
+    }
+
+    /// [`WindAxes::with_trig`] given also the [`MuGamma`] of `s`.
+    pub(crate) fn with_mu_gamma(s: &AirState, loads: &Loads, t: &Trig, mg: &MuGamma) -> Self {
         let (sa, ca, sb, cb) = (t.sa, t.ca, t.sb, t.cb);
         let f = &loads.aero_force_b_n;
         let (x, y, z) = (f[0], f[1], f[2]);
         WindAxes {
             alpha_rad: s.alpha_rad,
             beta_rad: s.beta_rad,
-            mu_rad: mu_trig(t),
-            gamma_rad: sin_gamma_trig(t).clamp(-1.0, 1.0).asin(),
+            mu_rad: mg.mu,
+            gamma_rad: mg.gamma,
             qbar_pa: loads.air.qbar_pa,
             lift_n: x * sa - z * ca,
             drag_n: -(ca * cb * x + sb * y + sa * cb * z),
@@ -207,8 +220,10 @@ mod tests {
                 for p in [-3.0, -1.2, 0.0, 0.7, 2.9] {
                     for t in [-1.5, -0.4, 0.0, 0.3, 1.2, 1.5] {
                         let tr = Trig::new(a, b, p, t);
-                        let (sm, cm, sg, cg) = mu_gamma_trig(&tr);
+                        let mg = mu_gamma_trig(&tr);
                         let (mu, gamma) = (mu(a, b, p, t), sin_gamma(a, b, p, t).clamp(-1.0, 1.0).asin());
+                        assert_eq!((mg.mu, mg.gamma), (mu, gamma), "the angles, bit for bit");
+                        let MuGamma { sin_mu: sm, cos_mu: cm, sin_gamma: sg, cos_gamma: cg, .. } = mg;
                         for (got, want) in [(sm, mu.sin()), (cm, mu.cos()), (sg, gamma.sin()), (cg, gamma.cos())] {
                             assert!((got - want).abs() < 1e-12, "α {a} β {b} φ {p} θ {t}: {got} against {want}");
                         }
@@ -219,7 +234,8 @@ mod tests {
         }
         assert_eq!(n, 360);
         // straight up (γ = 90°): μ is undefined and taken as 0, as `mu` gives it
-        let (sm, cm, sg, cg) = mu_gamma_trig(&Trig::new(0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2));
+        let MuGamma { sin_mu: sm, cos_mu: cm, sin_gamma: sg, cos_gamma: cg, .. } =
+            mu_gamma_trig(&Trig::new(0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2));
         assert!(
             sm.abs() < 1e-12 && (cm - 1.0).abs() < 1e-12 && (sg - 1.0).abs() < 1e-15 && cg < 1e-12,
             "{sm} {cm} {sg} {cg}"
