@@ -91,6 +91,7 @@ fn ten_thousand_steps_allocate_nothing() {
             zeta: 0.7,
             mag_limit: V3::repeat(2.0),
             rate_limit: V3::repeat(20.0),
+            feedforward_lowpass: V3::new(0.0, 30.0, 0.0),
         },
     };
     let cfg = CfbsConfig {

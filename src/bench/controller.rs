@@ -17,7 +17,7 @@ use sim_bridge::wire::sim_time_usec;
 
 use super::{alloc, median, BenchError};
 use crate::control::aircraft::{AircraftController, AircraftSettings, Measurement, Setpoint};
-use crate::control::{CommandFilter, CommandFilterConfig, Prefilter};
+use crate::control::{CommandFilter, Prefilter};
 use crate::scenario::runner::{measure, plant_for, setpoint_at};
 
 /// The controller's figures.
@@ -128,13 +128,7 @@ pub fn measure_controller(
     // the prefilter and the command filter, on the recorded commands and rates
     let tau = SVector::<f64, 3>::repeat(s.reference.prefilter_tau_s);
     let mut pre = Prefilter::new(s.reference.prefilter, tau).map_err(|e| BenchError::Setup(e.to_string()))?;
-    let mut cf = CommandFilter::new(CommandFilterConfig {
-        omega: s.filter_omega,
-        zeta: s.filter_zeta,
-        mag_limit: SVector::repeat(s.filter_rate_cmd_limit),
-        rate_limit: SVector::repeat(s.filter_accel_limit),
-    })
-    .map_err(|e| BenchError::Setup(e.to_string()))?;
+    let mut cf = CommandFilter::new(s.command_filter()).map_err(|e| BenchError::Setup(e.to_string()))?;
     let mut filters = |i: usize| {
         let (m, sp) = &rows[i];
         black_box(pre.step(&SVector::<f64, 3>::new(sp.alpha_rad, sp.beta_rad, sp.mu_rad), dt));

@@ -83,6 +83,8 @@ pub struct AircraftSettings {
     pub filter_rate_cmd_limit: f64,
     /// Command filter rate limit on [p, q, r] commands, rad/s².
     pub filter_accel_limit: f64,
+    /// Low-pass on the fed-forward ẋ2c of [p, q, r], rad/s (0 = none).
+    pub filter_feedforward_lowpass_radps: [f64; 3],
     /// The envelope and the reference prefilter (shared with every baseline).
     pub reference: ReferenceSettings,
     /// Compensate actuator saturation in ξ2 (u_sat − u).
@@ -193,6 +195,18 @@ pub enum InnerLoop {
 }
 
 impl AircraftSettings {
+    /// The command filter that turns the outer loop's virtual control into [p, q, r]
+    /// commands (ω, ζ, the limits and the feed-forward low-pass of these settings).
+    pub fn command_filter(&self) -> CommandFilterConfig<3> {
+        CommandFilterConfig {
+            omega: self.filter_omega,
+            zeta: self.filter_zeta,
+            mag_limit: SVector::repeat(self.filter_rate_cmd_limit),
+            rate_limit: SVector::repeat(self.filter_accel_limit),
+            feedforward_lowpass: Vector3::from(self.filter_feedforward_lowpass_radps),
+        }
+    }
+
     /// The paper's exact settings (k1 = 8, k2 = 6, its Ξ1, Ξ2, 8 centres on the diagonal
     /// of (−0.5, 0.5)³, width 1, e = x̃, first-order prefilter, 100 % aero error).
     pub fn paper() -> Self {
@@ -215,6 +229,7 @@ impl AircraftSettings {
             filter_zeta: 0.8,
             filter_rate_cmd_limit: 90f64.to_radians(),
             filter_accel_limit: 600f64.to_radians(),
+            filter_feedforward_lowpass_radps: [0.0; 3],
             reference: ReferenceSettings {
                 envelope: Envelope::default(),
                 prefilter: PrefilterKind::FirstOrder,
@@ -302,6 +317,13 @@ impl Default for AircraftSettings {
             nn_input: NnInput::State,
             nn1_channel_gain: [0.6, 0.15, 0.2523],
             filter_omega: 113.1,
+            // the rate-command limits above the paper's 90°/s and 600°/s² (a 40° reversal
+            // at 1.3× asks 116°/s of the prefilter), and the elevator's feed-forward through a
+            // 60 rad/s low-pass: ẋ2c of q differentiates d̂1's noise, which jittered the
+            // elevator by 2.7° a frame and fired the monitor (README "Rate-command limits")
+            filter_rate_cmd_limit: 120f64.to_radians(),
+            filter_accel_limit: 375f64.to_radians(),
+            filter_feedforward_lowpass_radps: [0.0, 60.0, 0.0],
             // the F-16's actuators (20.2 rad/s, 60°/s) drive f2 and the saturation
             // compensation, so z2 discounts their lag
             actuator_bandwidth_radps: 20.2,
@@ -595,12 +617,7 @@ fn rbf_for(s: &AircraftSettings) -> Result<Rbf<3, NODES>, ConfigError> {
 
 fn core_config(s: &AircraftSettings) -> Result<CfbsConfig<2, 3, 3, NODES>, ConfigError> {
     let rbf = rbf_for(s)?;
-    let filter = CommandFilterConfig {
-        omega: s.filter_omega,
-        zeta: s.filter_zeta,
-        mag_limit: SVector::repeat(s.filter_rate_cmd_limit),
-        rate_limit: SVector::repeat(s.filter_accel_limit),
-    };
+    let filter = s.command_filter();
     let block = |k: [f64; 3], xi: &[f64; NODES], sigma: f64| BlockConfig {
         k: Vector3::from(k),
         rbf,
@@ -743,11 +760,9 @@ impl AircraftController {
             self.core.set_w_max(0, s.w_max)?;
             self.core.set_w_max(1, s.w_max)?;
             self.core.set_filter(1, s.filter_omega, s.filter_zeta)?;
-            self.core.set_filter_limits(
-                1,
-                SVector::repeat(s.filter_rate_cmd_limit),
-                SVector::repeat(s.filter_accel_limit),
-            )?;
+            let filter = s.command_filter();
+            self.core.set_filter_limits(1, filter.mag_limit, filter.rate_limit)?;
+            self.core.set_feedforward_lowpass(1, filter.feedforward_lowpass)?;
             self.core.set_update_law(s.update_law);
             self.core.set_saturation_compensation(s.saturation_compensation);
         }
@@ -1609,6 +1624,45 @@ mod tests {
         assert!((c.u_surface[1] - expect).abs() < 1e-12);
         let off = AircraftSettings { actuator_bandwidth_radps: -1.0, ..AircraftSettings::default() };
         assert!(AircraftController::new(off, &Airframe::f16(), TrimPoint::default()).is_err());
+    }
+
+    #[test]
+    fn the_elevator_feedforward_low_pass_takes_the_angle_noise_out_of_the_elevator() {
+        let (m, a, trim) = rig();
+        let dt = 0.005;
+        let hold = sp(m.alpha_rad.to_degrees(), 0.0, 238.9);
+        // α with deterministic pseudo-random noise, uniform ±0.08° a frame (0.046° RMS, near
+        // the campaigns' worst 0.05°): d̂1 differences it, and the q command's derivative
+        // carries it times ω into the elevator
+        let fly = |ff_q: f64| {
+            let s =
+                AircraftSettings { filter_feedforward_lowpass_radps: [0.0, ff_q, 0.0], ..AircraftSettings::default() };
+            let mut c = AircraftController::new(s, &a, trim).expect("controller");
+            let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+            let (mut swing, mut last) = (Vec::new(), None);
+            for _ in 0..1200 {
+                seed ^= seed << 13;
+                seed ^= seed >> 7;
+                seed ^= seed << 17;
+                let n = (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+                let noisy = Measurement { alpha_rad: m.alpha_rad + n * 0.16f64.to_radians(), ..m };
+                let e = c.update(&noisy, &hold, dt).surfaces.elevator_rad;
+                if let Some(prev) = last {
+                    swing.push((e - prev) * (e - prev));
+                }
+                last = Some(e);
+            }
+            let rms = (swing[400..].iter().sum::<f64>() / (swing.len() - 400) as f64).sqrt();
+            (rms.to_degrees(), c.effectiveness()[1])
+        };
+        let ((bare, theta_bare), (smooth, theta_smooth)) = (fly(0.0), fly(60.0));
+        assert!(smooth < 0.6 * bare, "elevator swing a frame: {smooth}° with the low-pass, {bare}° without");
+        // without the low-pass the jitter alone swings past the gain-margin monitor's 5°
+        assert!(theta_bare > 1.2 && theta_smooth < 1.05, "θ̂ elevator {theta_smooth} with, {theta_bare} without");
+        assert_eq!(AircraftSettings::default().filter_feedforward_lowpass_radps, [0.0, 60.0, 0.0]);
+        let bad =
+            AircraftSettings { filter_feedforward_lowpass_radps: [0.0, -1.0, 0.0], ..AircraftSettings::default() };
+        assert!(AircraftController::new(bad, &a, trim).is_err());
     }
 
     #[test]

@@ -165,7 +165,8 @@ pub struct CfbsStatus<const B: usize, const N: usize> {
     pub w_norm: [f64; B],
     /// Commands x_ic (x_1c = y_c).
     pub xc: [SVector<f64, N>; B],
-    /// Command derivatives ẋ_ic (ẋ_1c = ẏ_c).
+    /// Command derivatives ẋ_ic as fed forward (ẋ_1c = ẏ_c; for i ≥ 1 through the filter's
+    /// feed-forward low-pass where it has one).
     pub xc_dot: [SVector<f64, N>; B],
     /// The control u = α_B (unsaturated).
     pub u: SVector<f64, N>,
@@ -331,7 +332,7 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
                 if !self.initialized {
                     self.filters[i].reset(&s.alpha[i - 1]);
                 }
-                (*self.filters[i].xc(), *self.filters[i].xc_dot())
+                (*self.filters[i].xc(), *self.filters[i].xc_dot_ff())
             };
             let mut x_tilde = input.x[i] - xc;
             if i == 0 {
@@ -535,6 +536,15 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
         rate_limit: SVector<f64, N>,
     ) -> Result<(), ConfigError> {
         self.filters[i].set_limits(mag_limit, rate_limit)
+    }
+
+    /// Sets the low-pass on the ẋc that block `i`'s control law feeds forward (rad/s per
+    /// channel, 0 = none). Panics if `i ≥ B`.
+    ///
+    /// # Errors
+    /// [`ConfigError::NonPositive`]; unchanged on error.
+    pub fn set_feedforward_lowpass(&mut self, i: usize, bandwidth: SVector<f64, N>) -> Result<(), ConfigError> {
+        self.filters[i].set_feedforward_lowpass(bandwidth)
     }
 
     /// Chooses the update law (takes effect from the next interval).

@@ -27,6 +27,14 @@
 //! ζ < 1 the linear part alone would overshoot M by up to exp(−πζ/√(1−ζ²))). The
 //! compensator ξ of the backstepping core absorbs whatever difference the limits make.
 //! Φ is cached and recomputed only when dt, ω or ζ change; a step costs no allocation.
+//!
+//! # The feed-forward derivative
+//! The next block's control law feeds ẋ_c forward. With the filter's input built from
+//! differenced, noisy measurements (the first-block observer), ẋ_c carries that noise times
+//! ω, and the surfaces jitter by it. [`CommandFilterConfig::feedforward_lowpass`] puts a
+//! first-order low-pass on the ẋ_c handed to the control law ([`CommandFilter::xc_dot_ff`]):
+//! `f ← f + (1 − e^{−ω_f dt})(q₂ − f)` after each step, exact under a hold of q₂. The
+//! filter's own states, and x_c with them, are unchanged; 0 passes q₂ through bit for bit.
 
 use nalgebra::SVector;
 
@@ -64,15 +72,25 @@ pub struct CommandFilterConfig<const N: usize> {
     pub mag_limit: SVector<f64, N>,
     /// Rate limit R per channel (> 0, may be `f64::INFINITY`), input units per second.
     pub rate_limit: SVector<f64, N>,
+    /// Bandwidth of the low-pass on the fed-forward ẋ_c per channel, rad/s (≥ 0, finite;
+    /// 0 = none: [`CommandFilter::xc_dot_ff`] is ẋ_c).
+    pub feedforward_lowpass: SVector<f64, N>,
 }
 
 impl<const N: usize> CommandFilterConfig<N> {
     /// A filter with ω, ζ and no magnitude or rate limits.
     pub fn unlimited(omega: f64, zeta: f64) -> Self {
-        Self { omega, zeta, mag_limit: SVector::repeat(f64::INFINITY), rate_limit: SVector::repeat(f64::INFINITY) }
+        Self {
+            omega,
+            zeta,
+            mag_limit: SVector::repeat(f64::INFINITY),
+            rate_limit: SVector::repeat(f64::INFINITY),
+            feedforward_lowpass: SVector::zeros(),
+        }
     }
 
-    /// Checks ω, ζ finite and > 0, and limits > 0 (∞ allowed, NaN refused).
+    /// Checks ω, ζ finite and > 0, limits > 0 (∞ allowed, NaN refused), and the
+    /// feed-forward low-pass finite and ≥ 0.
     ///
     /// # Errors
     /// [`ConfigError::NonPositive`] naming the offending setting.
@@ -89,6 +107,11 @@ impl<const N: usize> CommandFilterConfig<N> {
                 return Err(ConfigError::NonPositive { what: "command filter rate limit", value: r });
             }
         }
+        for &w in self.feedforward_lowpass.iter() {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(ConfigError::NonPositive { what: "command filter feed-forward low-pass", value: w });
+            }
+        }
         Ok(())
     }
 }
@@ -101,11 +124,15 @@ pub struct CommandFilter<const N: usize> {
     q1: SVector<f64, N>,
     /// q₂ = ẋ_c.
     q2: SVector<f64, N>,
+    /// ẋ_c through the feed-forward low-pass (q₂ where it is 0).
+    q2_ff: SVector<f64, N>,
     /// dt for which `phi` and `lag` are valid (NaN: not computed yet).
     phi_dt: f64,
     phi: [[f64; 2]; 2],
     /// The rate-limited branch's (e^{−a dt}, ∫₀^dt e^{−aτ} dτ), a = 2ζω.
     lag: (f64, f64),
+    /// The feed-forward low-pass's 1 − e^{−ω_f dt} per channel (valid with `phi`).
+    ff_gain: SVector<f64, N>,
 }
 
 impl<const N: usize> CommandFilter<N> {
@@ -119,9 +146,11 @@ impl<const N: usize> CommandFilter<N> {
             cfg,
             q1: SVector::zeros(),
             q2: SVector::zeros(),
+            q2_ff: SVector::zeros(),
             phi_dt: f64::NAN,
             phi: [[0.0; 2]; 2],
             lag: (0.0, 0.0),
+            ff_gain: SVector::zeros(),
         })
     }
 
@@ -143,6 +172,18 @@ impl<const N: usize> CommandFilter<N> {
         Ok(())
     }
 
+    /// Changes the feed-forward low-pass (rad/s per channel, 0 = none), keeping the state.
+    ///
+    /// # Errors
+    /// [`ConfigError::NonPositive`] for a negative or non-finite bandwidth; unchanged on error.
+    pub fn set_feedforward_lowpass(&mut self, bandwidth: SVector<f64, N>) -> Result<(), ConfigError> {
+        let cfg = CommandFilterConfig { feedforward_lowpass: bandwidth, ..self.cfg };
+        cfg.validate()?;
+        self.cfg = cfg;
+        self.phi_dt = f64::NAN;
+        Ok(())
+    }
+
     /// Changes the magnitude and rate limits, keeping the state (the next step projects it).
     ///
     /// # Errors
@@ -158,6 +199,7 @@ impl<const N: usize> CommandFilter<N> {
     pub fn reset(&mut self, v: &SVector<f64, N>) {
         self.q1 = v.zip_map(&self.cfg.mag_limit, |x, m| x.clamp(-m, m));
         self.q2 = SVector::zeros();
+        self.q2_ff = SVector::zeros();
     }
 
     /// The filtered command x_c (input units).
@@ -168,6 +210,12 @@ impl<const N: usize> CommandFilter<N> {
     /// Its derivative ẋ_c (input units per second).
     pub fn xc_dot(&self) -> &SVector<f64, N> {
         &self.q2
+    }
+
+    /// The derivative the next block's control law feeds forward: ẋ_c through the
+    /// feed-forward low-pass ([`CommandFilterConfig::feedforward_lowpass`]; ẋ_c without it).
+    pub fn xc_dot_ff(&self) -> &SVector<f64, N> {
+        &self.q2_ff
     }
 
     /// Advances the filter by `dt` seconds with the input `x_in` held constant (ZOH).
@@ -182,6 +230,7 @@ impl<const N: usize> CommandFilter<N> {
             self.phi = second_order_transition(self.cfg.omega, self.cfg.zeta, dt);
             // the rate-limited branch's lag and ∫₀^dt e^{−aτ} dτ
             self.lag = ((-a * dt).exp(), -(-a * dt).exp_m1() / a);
+            self.ff_gain = self.cfg.feedforward_lowpass.map(|w| -(-w * dt).exp_m1());
             self.phi_dt = dt;
         }
         let (phi, (lag, lag_int)) = (self.phi, self.lag);
@@ -209,6 +258,11 @@ impl<const N: usize> CommandFilter<N> {
             }
             self.q1[ch] = n1;
             self.q2[ch] = n2;
+            self.q2_ff[ch] = if self.cfg.feedforward_lowpass[ch] == 0.0 {
+                n2
+            } else {
+                self.q2_ff[ch] + (n2 - self.q2_ff[ch]) * self.ff_gain[ch]
+            };
         }
     }
 }
@@ -279,6 +333,7 @@ mod tests {
             zeta: z,
             mag_limit: Vector1::new(f64::INFINITY),
             rate_limit: Vector1::new(rl),
+            feedforward_lowpass: Vector1::zeros(),
         };
         let mut f = CommandFilter::<1>::new(cfg).expect("valid");
         let rhs = |q: [f64; 2], u: f64| {
@@ -312,6 +367,7 @@ mod tests {
             zeta: 0.7,
             mag_limit: Vector2::repeat(f64::INFINITY),
             rate_limit: Vector2::new(0.5, 3.0),
+            feedforward_lowpass: Vector2::zeros(),
         };
         let mut f = CommandFilter::new(cfg).expect("valid");
         let mut peak = Vector2::<f64>::zeros();
@@ -332,6 +388,7 @@ mod tests {
             zeta: 0.5, // underdamped: Farrell's form alone would overshoot M
             mag_limit: Vector1::new(1.0),
             rate_limit: Vector1::new(f64::INFINITY),
+            feedforward_lowpass: Vector1::zeros(),
         };
         let mut f = CommandFilter::new(cfg).expect("valid");
         let mut peak: f64 = 0.0;
@@ -344,6 +401,64 @@ mod tests {
         f.reset(&Vector1::new(-7.0));
         assert_eq!(f.xc()[0], -1.0);
         assert_eq!(f.xc_dot()[0], 0.0);
+    }
+
+    #[test]
+    fn the_feedforward_low_pass_smooths_xc_dot_and_leaves_xc_alone() {
+        // a ramp of 0.3/s with ±0.01 alternating every frame on top: what d̂1's noise does
+        let input = |k: usize| 0.3 * k as f64 * DT + if k % 2 == 0 { 0.01 } else { -0.01 };
+        let fly = |ff: f64| {
+            let cfg = CommandFilterConfig {
+                rate_limit: Vector1::new(100.0),
+                feedforward_lowpass: Vector1::new(ff),
+                ..CommandFilterConfig::unlimited(113.1, 0.8)
+            };
+            let mut f = CommandFilter::<1>::new(cfg).expect("valid");
+            let mut rows = Vec::new();
+            for k in 0..1200 {
+                f.advance(&Vector1::new(input(k)), DT);
+                rows.push((f.xc()[0], f.xc_dot()[0], f.xc_dot_ff()[0]));
+            }
+            rows
+        };
+        let (bare, smooth) = (fly(0.0), fly(60.0));
+        // off: the fed-forward derivative is ẋ_c bit for bit
+        assert!(bare.iter().all(|r| r.2.to_bits() == r.1.to_bits()));
+        // on: the filter's own states are untouched, the fed-forward one is a lag of ẋ_c
+        let gain = -(-60.0 * DT).exp_m1();
+        let mut lag = 0.0;
+        for (b, s) in bare.iter().zip(&smooth) {
+            assert_eq!((b.0.to_bits(), b.1.to_bits()), (s.0.to_bits(), s.1.to_bits()));
+            lag += (s.1 - lag) * gain;
+            assert!((s.2 - lag).abs() < 1e-12, "{} vs {lag}", s.2);
+        }
+        let swing =
+            |rows: &[(f64, f64, f64)]| rows[600..].windows(2).map(|w| (w[1].2 - w[0].2).abs()).fold(0.0, f64::max);
+        assert!(swing(&smooth) < 0.3 * swing(&bare), "{} vs {}", swing(&smooth), swing(&bare));
+        // and the ramp's slope comes through as it does without the low-pass (ẋ_c sampled at
+        // the end of each held step sits 3 % under the slope at ω·dt = 0.57)
+        let mean = |rows: &[(f64, f64, f64)]| rows[800..].iter().map(|r| r.2).sum::<f64>() / 400.0;
+        assert!((mean(&smooth) - mean(&bare)).abs() < 1e-9, "{} vs {}", mean(&smooth), mean(&bare));
+        assert!((mean(&bare) / 0.3 - 1.0).abs() < 0.04, "{}", mean(&bare));
+
+        // a reset zeroes it; a bad bandwidth is refused and changes nothing
+        let mut f = CommandFilter::<1>::new(CommandFilterConfig {
+            feedforward_lowpass: Vector1::new(60.0),
+            ..CommandFilterConfig::unlimited(40.0, 0.7)
+        })
+        .expect("valid");
+        for k in 0..100 {
+            f.advance(&Vector1::new(input(k)), DT);
+        }
+        assert!(f.xc_dot_ff()[0] != 0.0);
+        f.reset(&Vector1::new(0.1));
+        assert_eq!(f.xc_dot_ff()[0], 0.0);
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            assert!(f.set_feedforward_lowpass(Vector1::new(bad)).is_err(), "{bad}");
+            let cfg = CommandFilterConfig { feedforward_lowpass: Vector1::new(bad), ..*f.config() };
+            assert!(cfg.validate().is_err(), "{bad}");
+        }
+        assert_eq!(f.config().feedforward_lowpass[0], 60.0);
     }
 
     #[test]

@@ -339,6 +339,33 @@ fn build() -> Vec<ParamDef> {
             |s| s.filter_accel_limit / D,
             |s, v| s.filter_accel_limit = v * D
         ),
+        p!(
+            "CFBS_CF_FF_LP_P",
+            0.0,
+            1000.0,
+            "rad/s",
+            "Command filter: low-pass on the p command's derivative that the inner loop feeds forward (0 = none)",
+            |s| s.filter_feedforward_lowpass_radps[0],
+            |s, v| s.filter_feedforward_lowpass_radps[0] = v
+        ),
+        p!(
+            "CFBS_CF_FF_LP_Q",
+            0.0,
+            1000.0,
+            "rad/s",
+            "Command filter: low-pass on the q command's derivative that the inner loop feeds forward (0 = none)",
+            |s| s.filter_feedforward_lowpass_radps[1],
+            |s, v| s.filter_feedforward_lowpass_radps[1] = v
+        ),
+        p!(
+            "CFBS_CF_FF_LP_R",
+            0.0,
+            1000.0,
+            "rad/s",
+            "Command filter: low-pass on the r command's derivative that the inner loop feeds forward (0 = none)",
+            |s| s.filter_feedforward_lowpass_radps[2],
+            |s, v| s.filter_feedforward_lowpass_radps[2] = v
+        ),
         choice(
             p!(
                 "CFBS_PF_ORDER",
