@@ -264,4 +264,18 @@ fn shipped_campaigns_are_valid_and_the_quick_one_has_30_runs() {
     for s in &tuning.scenarios {
         assert!(robust.scenarios.iter().all(|r| r.text != s.text), "tuning scenario {} is also reported on", s.path);
     }
+    // validation and the diagnostics: their own draws, and no manoeuvre the report flies
+    let validation = Campaign::load(&root.join("validation.toml")).expect("validation");
+    let mut seeds = vec![robust.seed, tuning.seed, validation.seed];
+    for name in ["diagnostic.toml", "diagnostic-roll.toml"] {
+        let d = Campaign::load(&root.join(name)).expect(name);
+        assert_eq!(d.runs(), 300, "{name}");
+        seeds.push(d.seed);
+        for s in &d.scenarios {
+            assert!(robust.scenarios.iter().all(|r| r.text != s.text), "{name}: {} is also reported on", s.path);
+            assert!(tuning.scenarios.iter().all(|r| r.text != s.text), "{name}: {} is also tuned on", s.path);
+        }
+    }
+    let distinct: std::collections::BTreeSet<u64> = seeds.iter().copied().collect();
+    assert_eq!(distinct.len(), seeds.len(), "every campaign draws its own runs: {seeds:?}");
 }

@@ -317,12 +317,14 @@ impl Default for AircraftSettings {
             nn_input: NnInput::State,
             nn1_channel_gain: [0.6, 0.15, 0.2523],
             filter_omega: 113.1,
-            // the rate-command limits above the paper's 90°/s and 600°/s² (a 40° reversal
-            // at 1.3× asks 116°/s of the prefilter), and the elevator's feed-forward through a
-            // 60 rad/s low-pass: ẋ2c of q differentiates d̂1's noise, which jittered the
-            // elevator by 2.7° a frame and fired the monitor (README "Rate-command limits")
-            filter_rate_cmd_limit: 120f64.to_radians(),
-            filter_accel_limit: 375f64.to_radians(),
+            // the rate-command limits off the paper's 90°/s and 600°/s²: a 100° reversal asks
+            // 110°/s of the reference, and at 90°/s the CFBS and INDI alike lag it; 450°/s²
+            // keeps a slow aileron from overshooting the stop (README "Rate-command limits and
+            // the elevator feed-forward"). The elevator's feed-forward through a 60 rad/s
+            // low-pass: ẋ2c of q differentiates d̂1's noise, which jittered the elevator by
+            // 2.7° a frame and fired the gain-margin monitor
+            filter_rate_cmd_limit: 200f64.to_radians(),
+            filter_accel_limit: 450f64.to_radians(),
             filter_feedforward_lowpass_radps: [0.0, 60.0, 0.0],
             // the F-16's actuators (20.2 rad/s, 60°/s) drive f2 and the saturation
             // compensation, so z2 discounts their lag
