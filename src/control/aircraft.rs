@@ -761,10 +761,7 @@ impl AircraftController {
             self.core.set_sigma(1, s.sigma2)?;
             self.core.set_w_max(0, s.w_max)?;
             self.core.set_w_max(1, s.w_max)?;
-            self.core.set_filter(1, s.filter_omega, s.filter_zeta)?;
-            let filter = s.command_filter();
-            self.core.set_filter_limits(1, filter.mag_limit, filter.rate_limit)?;
-            self.core.set_feedforward_lowpass(1, filter.feedforward_lowpass)?;
+            self.core.set_filter_config(1, s.command_filter())?;
             self.core.set_update_law(s.update_law);
             self.core.set_saturation_compensation(s.saturation_compensation);
         }

@@ -524,27 +524,13 @@ impl<const B: usize, const N: usize, const I: usize, const L: usize> Cfbs<B, N, 
         self.filters[i].set_filter(omega, zeta)
     }
 
-    /// Sets the magnitude and rate limits of the command filter feeding block `i`.
-    /// Panics if `i ≥ B`.
+    /// Sets the whole configuration of the command filter feeding block `i` (ω, ζ, limits,
+    /// feed-forward low-pass), keeping its state. Panics if `i ≥ B`.
     ///
     /// # Errors
-    /// [`ConfigError::NonPositive`]; unchanged on error.
-    pub fn set_filter_limits(
-        &mut self,
-        i: usize,
-        mag_limit: SVector<f64, N>,
-        rate_limit: SVector<f64, N>,
-    ) -> Result<(), ConfigError> {
-        self.filters[i].set_limits(mag_limit, rate_limit)
-    }
-
-    /// Sets the low-pass on the ẋc that block `i`'s control law feeds forward (rad/s per
-    /// channel, 0 = none). Panics if `i ≥ B`.
-    ///
-    /// # Errors
-    /// [`ConfigError::NonPositive`]; unchanged on error.
-    pub fn set_feedforward_lowpass(&mut self, i: usize, bandwidth: SVector<f64, N>) -> Result<(), ConfigError> {
-        self.filters[i].set_feedforward_lowpass(bandwidth)
+    /// See [`CommandFilterConfig::validate`]; unchanged on error.
+    pub fn set_filter_config(&mut self, i: usize, cfg: CommandFilterConfig<N>) -> Result<(), ConfigError> {
+        self.filters[i].set_config(cfg)
     }
 
     /// Chooses the update law (takes effect from the next interval).

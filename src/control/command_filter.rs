@@ -159,40 +159,24 @@ impl<const N: usize> CommandFilter<N> {
         &self.cfg
     }
 
+    /// Changes the settings (ω, ζ, the limits, the feed-forward low-pass), keeping the
+    /// state (x_c, ẋ_c and the fed-forward ẋ_c; the next step projects it onto new limits).
+    ///
+    /// # Errors
+    /// See [`CommandFilterConfig::validate`]; the filter is unchanged on error.
+    pub fn set_config(&mut self, cfg: CommandFilterConfig<N>) -> Result<(), ConfigError> {
+        cfg.validate()?;
+        self.cfg = cfg;
+        self.phi_dt = f64::NAN;
+        Ok(())
+    }
+
     /// Changes ω and ζ, keeping the state (x_c, ẋ_c).
     ///
     /// # Errors
     /// [`ConfigError::NonPositive`]; the filter is unchanged on error.
     pub fn set_filter(&mut self, omega: f64, zeta: f64) -> Result<(), ConfigError> {
-        check_positive(omega, "command filter omega")?;
-        check_positive(zeta, "command filter zeta")?;
-        self.cfg.omega = omega;
-        self.cfg.zeta = zeta;
-        self.phi_dt = f64::NAN;
-        Ok(())
-    }
-
-    /// Changes the feed-forward low-pass (rad/s per channel, 0 = none), keeping the state.
-    ///
-    /// # Errors
-    /// [`ConfigError::NonPositive`] for a negative or non-finite bandwidth; unchanged on error.
-    pub fn set_feedforward_lowpass(&mut self, bandwidth: SVector<f64, N>) -> Result<(), ConfigError> {
-        let cfg = CommandFilterConfig { feedforward_lowpass: bandwidth, ..self.cfg };
-        cfg.validate()?;
-        self.cfg = cfg;
-        self.phi_dt = f64::NAN;
-        Ok(())
-    }
-
-    /// Changes the magnitude and rate limits, keeping the state (the next step projects it).
-    ///
-    /// # Errors
-    /// [`ConfigError::NonPositive`]; the filter is unchanged on error.
-    pub fn set_limits(&mut self, mag_limit: SVector<f64, N>, rate_limit: SVector<f64, N>) -> Result<(), ConfigError> {
-        let cfg = CommandFilterConfig { mag_limit, rate_limit, ..self.cfg };
-        cfg.validate()?;
-        self.cfg = cfg;
-        Ok(())
+        self.set_config(CommandFilterConfig { omega, zeta, ..self.cfg })
     }
 
     /// Resets to x_c = S_M(v), ẋ_c = 0.
@@ -454,9 +438,9 @@ mod tests {
         f.reset(&Vector1::new(0.1));
         assert_eq!(f.xc_dot_ff()[0], 0.0);
         for bad in [-1.0, f64::NAN, f64::INFINITY] {
-            assert!(f.set_feedforward_lowpass(Vector1::new(bad)).is_err(), "{bad}");
             let cfg = CommandFilterConfig { feedforward_lowpass: Vector1::new(bad), ..*f.config() };
             assert!(cfg.validate().is_err(), "{bad}");
+            assert!(f.set_config(cfg).is_err(), "{bad}");
         }
         assert_eq!(f.config().feedforward_lowpass[0], 60.0);
     }
