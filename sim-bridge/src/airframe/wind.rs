@@ -26,8 +26,6 @@ pub struct WindAxes {
     pub side_n: f64,
 }
 
-/// sin μ cos γ and cos μ cos γ as functions of (α, β, φ, θ), with their partial
-/// derivatives: `[value, d/dα, d/dβ, d/dφ, d/dθ]`.
 /// sin and cos of α, β, φ and θ, computed once for the several wind-axis formulas of one
 /// state (bit-identical to each formula taking them itself).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -58,6 +56,8 @@ impl Trig {
     }
 }
 
+/// sin μ cos γ and cos μ cos γ as functions of (α, β, φ, θ), with their partial
+/// derivatives: `[value, d/dα, d/dβ, d/dφ, d/dθ]`.
 struct MuTerms {
     s: [f64; 5],
     c: [f64; 5],
